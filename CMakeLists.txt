@@ -1,0 +1,68 @@
+cmake_minimum_required(VERSION 3.18)
+project(hjspar LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(HJSPAR_NATIVE_ARCH "Optimise for the building machine's CPU (-march=native); turn off for portable wheels" ON)
+option(HJSPAR_BUILD_PYTHON "Build the pybind11 extension hjspar._core" ${SKBUILD})
+option(HJSPAR_BUILD_BENCH "Build the C++ benchmark binaries in bench/" ON)
+
+find_package(Python 3.10 COMPONENTS Interpreter Development.Module)
+
+# Eigen: Debian's libeigen3-dev, or the PyPI package cmeel-eigen, which installs a CMake prefix
+# named cmeel.prefix next to the `cmeel` package (also inside pip's isolated build environment).
+if(Python_Interpreter_FOUND)
+  execute_process(
+    COMMAND "${Python_EXECUTABLE}" -c
+            "import cmeel, pathlib; print(pathlib.Path(cmeel.__file__).resolve().parent.parent / 'cmeel.prefix')"
+    OUTPUT_VARIABLE HJSPAR_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(HJSPAR_CMEEL_PREFIX AND EXISTS "${HJSPAR_CMEEL_PREFIX}")
+    list(APPEND CMAKE_PREFIX_PATH "${HJSPAR_CMEEL_PREFIX}")
+  endif()
+endif()
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+find_package(OpenMP COMPONENTS CXX)
+if(NOT OpenMP_CXX_FOUND)
+  message(WARNING "OpenMP not found: hjspar builds single-threaded")
+endif()
+
+file(GLOB HJSPAR_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
+add_library(hjspar_core STATIC ${HJSPAR_CORE_SOURCES})
+target_include_directories(hjspar_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
+target_link_libraries(hjspar_core PUBLIC Eigen3::Eigen)
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(hjspar_core PUBLIC OpenMP::OpenMP_CXX)
+endif()
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(hjspar_core PUBLIC -O3 -fno-math-errno -Wall -Wextra)
+  if(HJSPAR_NATIVE_ARCH)
+    include(CheckCXXCompilerFlag)
+    check_cxx_compiler_flag(-march=native HJSPAR_HAS_MARCH_NATIVE)
+    if(HJSPAR_HAS_MARCH_NATIVE)
+      target_compile_options(hjspar_core PUBLIC -march=native)
+    endif()
+  endif()
+endif()
+
+if(HJSPAR_BUILD_PYTHON)
+  find_package(pybind11 CONFIG REQUIRED)
+  file(GLOB HJSPAR_BINDING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/*.cpp)
+  pybind11_add_module(_core ${HJSPAR_BINDING_SOURCES})
+  target_link_libraries(_core PRIVATE hjspar_core)
+  install(TARGETS _core LIBRARY DESTINATION hjspar)
+endif()
+
+if(HJSPAR_BUILD_BENCH)
+  file(GLOB HJSPAR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
+  foreach(src ${HJSPAR_BENCH_SOURCES})
+    get_filename_component(name ${src} NAME_WE)
+    add_executable(${name} ${src})
+    target_link_libraries(${name} PRIVATE hjspar_core)
+  endforeach()
+endif()

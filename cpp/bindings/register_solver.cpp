@@ -1,0 +1,187 @@
+// solve() and queries on solved values. Arrays pass without copies; the GIL is released while
+// C++ runs, and re-taken only to call the Python progress callback.
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "hjspar/interpolation.hpp"
+#include "hjspar/solver.hpp"
+#include "hjspar/state.hpp"
+#include "register.hpp"
+
+namespace hjspar::bindings {
+namespace {
+
+template <class T>
+using CArray = py::array_t<T, py::array::c_style>;
+using States = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+void check_values(const py::array& values, const Grid& grid, const char* name) {
+  if (values.ndim() != grid.ndim())
+    throw py::value_error(std::string(name) + ": expected " + std::to_string(grid.ndim()) + " axes, got " +
+                          std::to_string(values.ndim()));
+  for (int k = 0; k < grid.ndim(); ++k)
+    if (values.shape(k) != grid.shape()[k])
+      throw py::value_error(std::string(name) + ": shape does not match the grid along axis " + std::to_string(k));
+  if (!(values.flags() & py::array::c_style)) throw py::value_error(std::string(name) + ": must be C-contiguous");
+}
+
+template <class Model, class T>
+py::tuple solve_typed(const Model& model, const Grid& grid, const CArray<T>& l, const std::vector<double>& horizons,
+                      const SolverConfig& config, const py::object& progress) {
+  std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(horizons.size())};
+  for (auto n : grid.shape()) shape.push_back(static_cast<py::ssize_t>(n));
+  CArray<T> out(shape);
+  ProgressCallback callback;
+  if (!progress.is_none()) {
+    callback = [&progress](double tau, double rate) {
+      py::gil_scoped_acquire acquire;
+      if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+      return progress(tau, rate).template cast<bool>();
+    };
+  }
+  SolveReport report;
+  {
+    py::gil_scoped_release release;
+    report = solve<Model, T>(model, grid, l.data(), horizons, config, out.mutable_data(), callback);
+  }
+  return py::make_tuple(out, report);
+}
+
+template <class Model>
+void bind_solve(py::module_& m) {
+  m.def(
+      "solve",
+      [](const Model& model, const Grid& grid, const py::array& l, const std::vector<double>& horizons,
+         const SolverConfig& config, const py::object& progress) {
+        check_values(l, grid, "l");
+        if (py::isinstance<CArray<float>>(l))
+          return solve_typed<Model, float>(model, grid, l.cast<CArray<float>>(), horizons, config, progress);
+        if (py::isinstance<CArray<double>>(l))
+          return solve_typed<Model, double>(model, grid, l.cast<CArray<double>>(), horizons, config, progress);
+        throw py::value_error("l: dtype must be float32 or float64");
+      },
+      py::arg("dynamics"), py::arg("grid"), py::arg("l"), py::arg("horizons"), py::arg("config"),
+      py::arg("progress") = py::none());
+}
+
+// Runs fn(row index) over the states in parallel (queries are independent).
+template <class Fn>
+void for_each_state(py::ssize_t n, Fn fn) {
+  py::gil_scoped_release release;
+#pragma omp parallel for schedule(static) if (n > 4096)
+  for (py::ssize_t i = 0; i < n; ++i) fn(i);
+}
+
+template <int D, class T>
+py::array_t<double> interpolate_typed(const Grid& grid, const CArray<T>& values, const States& states, bool grad) {
+  const py::ssize_t n = states.shape(0);
+  py::array_t<double> out = grad ? py::array_t<double>({n, static_cast<py::ssize_t>(D)}) : py::array_t<double>(n);
+  const double* x = states.data();
+  const T* v = values.data();
+  double* r = out.mutable_data();
+  for_each_state(n, [&](py::ssize_t i) {
+    if (grad)
+      interpolate<D, T>(grid, v, x + i * D, r + i * D);
+    else
+      r[i] = interpolate<D, T>(grid, v, x + i * D);
+  });
+  return out;
+}
+
+template <int D>
+py::array_t<double> interpolate_dim(const Grid& grid, const py::array& values, const States& states, bool grad) {
+  if (py::isinstance<CArray<float>>(values))
+    return interpolate_typed<D, float>(grid, values.cast<CArray<float>>(), states, grad);
+  if (py::isinstance<CArray<double>>(values))
+    return interpolate_typed<D, double>(grid, values.cast<CArray<double>>(), states, grad);
+  throw py::value_error("values: dtype must be float32 or float64");
+}
+
+py::array_t<double> interpolate_any(const Grid& grid, const py::array& values, const States& states, bool grad) {
+  check_values(values, grid, "values");
+  if (states.ndim() != 2 || states.shape(1) != grid.ndim())
+    throw py::value_error("states: expected an array of shape (N, " + std::to_string(grid.ndim()) + ")");
+  switch (grid.ndim()) {
+    case 1: return interpolate_dim<1>(grid, values, states, grad);
+    case 2: return interpolate_dim<2>(grid, values, states, grad);
+    case 3: return interpolate_dim<3>(grid, values, states, grad);
+    case 4: return interpolate_dim<4>(grid, values, states, grad);
+    case 5: return interpolate_dim<5>(grid, values, states, grad);
+    case 6: return interpolate_dim<6>(grid, values, states, grad);
+    default: throw py::value_error("interpolation supports 1 to 6 dimensions");
+  }
+}
+
+}  // namespace
+
+void register_solver(py::module_& m) {
+  py::enum_<UpwindScheme>(m, "UpwindScheme")
+      .value("first_order", UpwindScheme::FirstOrder)
+      .value("eno2", UpwindScheme::ENO2)
+      .value("weno3", UpwindScheme::WENO3)
+      .value("weno5", UpwindScheme::WENO5);
+  py::enum_<Dissipation>(m, "Dissipation").value("global_", Dissipation::Global).value("local", Dissipation::Local);
+  py::enum_<AvoidMode>(m, "AvoidMode")
+      .value("min_with_l", AvoidMode::MinWithL)
+      .value("min_hamiltonian", AvoidMode::MinHamiltonian)
+      .value("none", AvoidMode::None);
+  py::enum_<StopReason>(m, "StopReason")
+      .value("horizon", StopReason::Horizon)
+      .value("converged", StopReason::Converged)
+      .value("max_horizon", StopReason::MaxHorizon)
+      .value("cancelled", StopReason::Cancelled);
+
+  py::class_<SolverConfig>(m, "SolverConfig")
+      .def(py::init<>())
+      .def_readwrite("upwind", &SolverConfig::upwind)
+      .def_readwrite("rk_order", &SolverConfig::rk_order)
+      .def_readwrite("dissipation", &SolverConfig::dissipation)
+      .def_readwrite("cfl", &SolverConfig::cfl)
+      .def_readwrite("avoid", &SolverConfig::avoid)
+      .def_readwrite("convergence_tolerance", &SolverConfig::convergence_tolerance)
+      .def_readwrite("max_horizon", &SolverConfig::max_horizon);
+
+  py::class_<SolveReport>(m, "SolveReport")
+      .def_readonly("reason", &SolveReport::reason)
+      .def_readonly("final_time", &SolveReport::final_time)
+      .def_readonly("steps", &SolveReport::steps)
+      .def_readonly("last_change_rate", &SolveReport::last_change_rate)
+      .def_readonly("time_step", &SolveReport::time_step);
+
+#define HJSPAR_BIND_SOLVE(Model) bind_solve<Model>(m);
+  HJSPAR_FOR_EACH_DYNAMICS(HJSPAR_BIND_SOLVE)
+#undef HJSPAR_BIND_SOLVE
+
+  m.def(
+      "interpolate",
+      [](const Grid& g, const py::array& v, const States& s) { return interpolate_any(g, v, s, false); },
+      py::arg("grid"), py::arg("values"), py::arg("states"));
+  m.def(
+      "gradient", [](const Grid& g, const py::array& v, const States& s) { return interpolate_any(g, v, s, true); },
+      py::arg("grid"), py::arg("values"), py::arg("states"));
+  m.def("scratch_bytes", &solver_scratch_bytes, py::arg("grid"), py::arg("element_size"), py::arg("threads"));
+  m.def("max_threads", []() {
+#ifdef _OPENMP
+    return omp_get_max_threads();
+#else
+    return 1;
+#endif
+  });
+  m.def(
+      "set_threads",
+      [](int n) {
+#ifdef _OPENMP
+        omp_set_num_threads(n);
+#else
+        (void)n;
+#endif
+      },
+      py::arg("n"));
+}
+
+}  // namespace hjspar::bindings

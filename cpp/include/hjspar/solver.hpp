@@ -1,0 +1,60 @@
+// The level-set solver for avoid (safety) problems:
+//   dV/dtau = H(x, grad V),  V(x, 0) = l(x),  V <- min(V, l)   (tau = look-back time >= 0),
+// the HJI variational inequality of the SPAR paper's Eq. 3 integrated backwards in time.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "hjspar/dissipation.hpp"
+#include "hjspar/dynamics.hpp"
+#include "hjspar/finite_differences.hpp"
+#include "hjspar/grid.hpp"
+
+namespace hjspar {
+
+enum class AvoidMode {
+  MinWithL,          // V <- min(V, l) after each step (Eq. 3)
+  MinHamiltonian,    // dV/dtau = min(H, 0) (hj_reachability's backwards_reachable_tube)
+  None,              // plain backward reachable set of the running value, no obstacle term
+};
+
+struct SolverConfig {
+  UpwindScheme upwind = UpwindScheme::WENO5;
+  int rk_order = 3;
+  Dissipation dissipation = Dissipation::Global;
+  double cfl = 0.75;
+  AvoidMode avoid = AvoidMode::MinWithL;
+  // Convergence (when the last requested horizon is infinite): stop once max |dV| / dtau over
+  // the grid stays below this (value units per second) ...
+  double convergence_tolerance = 1e-3;
+  // ... or at this look-back time, whichever comes first.
+  double max_horizon = 100.0;
+};
+
+enum class StopReason { Horizon, Converged, MaxHorizon, Cancelled };
+
+struct SolveReport {
+  StopReason reason = StopReason::Horizon;
+  double final_time = 0.0;     // look-back time reached
+  int64_t steps = 0;           // time steps taken (each of rk_order sweeps)
+  double last_change_rate = 0; // max |dV| / dtau over the last step
+  double time_step = 0;        // CFL-limited step used
+};
+
+// Called after each step with (look-back time, max |dV|/dtau); return false to cancel.
+using ProgressCallback = std::function<bool(double, double)>;
+
+// Solves on `grid` from initial values `l` (also the obstacle term). `horizons` are look-back
+// times in non-decreasing order; the last may be +inf (run to convergence). `out` holds
+// horizons.size() * grid.size() values, the value at each horizon in turn. Thread-safe.
+template <class Dynamics, class T>
+SolveReport solve(const Dynamics& dynamics, const Grid& grid, const T* l, const std::vector<double>& horizons,
+                  const SolverConfig& config, T* out, const ProgressCallback& progress = {});
+
+// Upper bound on the bytes a solve allocates besides its inputs and outputs.
+int64_t solver_scratch_bytes(const Grid& grid, int element_size, int threads);
+
+}  // namespace hjspar

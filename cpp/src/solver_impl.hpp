@@ -1,0 +1,381 @@
+// The templated level-set sweep behind hjspar::solve. Included by one solver_<model>.cpp per
+// dynamics model, which instantiates it; nothing else includes it.
+//
+// Layout of the work: the grid is a set of lines along its last (contiguous) axis. Each thread
+// takes whole lines; for a line it gathers the stencil of neighbouring lines along every axis
+// (wrapping periodic axes, linearly extrapolating the others into ghost lines), computes the
+// one-sided derivatives for all nodes of the line, then the Lax-Friedrichs Hamiltonian and the
+// Runge-Kutta stage update, all in loops over contiguous memory the compiler can vectorise.
+// Every node's update is independent of the thread that computes it and the only reduction is
+// a max, so results are bit-identical for any number of threads.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "hjspar/solver.hpp"
+#include "hjspar/time_integration.hpp"
+
+namespace hjspar::detail {
+
+// Per-axis coordinate tables (and their cosine and sine) in the solver's precision.
+template <class T>
+struct AxisTables {
+  std::vector<std::vector<T>> coord, cos, sin;
+  explicit AxisTables(const Grid& g) : coord(g.ndim()), cos(g.ndim()), sin(g.ndim()) {
+    for (int k = 0; k < g.ndim(); ++k) {
+      for (int64_t i = 0; i < g.shape()[k]; ++i) {
+        const double x = g.coordinate(k, i);
+        coord[k].push_back(T(x));
+        cos[k].push_back(T(std::cos(x)));
+        sin[k].push_back(T(std::sin(x)));
+      }
+    }
+  }
+};
+
+// State accessor for node c of the current line: fixed coordinates for the outer axes,
+// table lookups along the last one.
+template <class T, int D>
+struct LineNodeState {
+  const T* fixed_x;  // D - 1 entries
+  const T* fixed_cos;
+  const T* fixed_sin;
+  const T* last_x;
+  const T* last_cos;
+  const T* last_sin;
+  int64_t c;
+  T x(int i) const { return i == D - 1 ? last_x[c] : fixed_x[i]; }
+  T cos(int i) const { return i == D - 1 ? last_cos[c] : fixed_cos[i]; }
+  T sin(int i) const { return i == D - 1 ? last_sin[c] : fixed_sin[i]; }
+};
+
+// What one line needs from the outer loop: its offset, outer indices and state tables.
+template <class T, int D>
+struct LineContext {
+  int64_t offset;
+  int64_t idx[D];
+  T fixed_x[D], fixed_cos[D], fixed_sin[D];
+  const T* last_x;
+  const T* last_cos;
+  const T* last_sin;
+  LineNodeState<T, D> node(int64_t c) const {
+    return {fixed_x, fixed_cos, fixed_sin, last_x, last_cos, last_sin, c};
+  }
+};
+
+template <class T, int D>
+inline void make_line(const Grid& g, const AxisTables<T>& tab, int64_t line, LineContext<T, D>& ctx) {
+  const int64_t n_last = g.shape()[D - 1];
+  ctx.offset = line * n_last;
+  int64_t rest = line;
+  for (int k = D - 2; k >= 0; --k) {
+    const int64_t n = g.shape()[k];
+    ctx.idx[k] = rest % n;
+    rest /= n;
+    ctx.fixed_x[k] = tab.coord[k][ctx.idx[k]];
+    ctx.fixed_cos[k] = tab.cos[k][ctx.idx[k]];
+    ctx.fixed_sin[k] = tab.sin[k][ctx.idx[k]];
+  }
+  ctx.last_x = tab.coord[D - 1].data();
+  ctx.last_cos = tab.cos[D - 1].data();
+  ctx.last_sin = tab.sin[D - 1].data();
+}
+
+// Largest sum_i alpha_i(x) / dx_i over the grid: the CFL bound 1 / dt_max.
+template <class Dyn, class T, int D>
+double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
+  const int64_t n_last = g.shape()[D - 1];
+  const int64_t lines = g.size() / n_last;
+  T inv_dx[D];
+  for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
+  const T inf = std::numeric_limits<T>::infinity();
+  T p_lo[D], p_hi[D];
+  for (int k = 0; k < D; ++k) p_lo[k] = -inf, p_hi[k] = inf;
+  double rate = 0.0;
+#pragma omp parallel for schedule(static) reduction(max : rate)
+  for (int64_t line = 0; line < lines; ++line) {
+    LineContext<T, D> ctx;
+    make_line<T, D>(g, tab, line, ctx);
+    for (int64_t c = 0; c < n_last; ++c) {
+      T alpha[D];
+      dyn.max_abs_partials(ctx.node(c), p_lo, p_hi, alpha);
+      double s = 0;
+      for (int k = 0; k < D; ++k) s += double(alpha[k] * inv_dx[k]);
+      rate = std::max(rate, s);
+    }
+  }
+  return rate;
+}
+
+// Per-thread scratch for one line.
+template <class T, int D, int W>
+struct LineScratch {
+  std::vector<T> padded;          // the line itself with W ghost nodes on each side
+  std::vector<T> ghosts;          // ghost lines for a non-periodic outer axis, by stencil slot
+  std::vector<T> d_minus, d_plus; // D x n_last one-sided derivatives
+  explicit LineScratch(int64_t n)
+      : padded(n + 2 * W), ghosts((2 * W + 1) * n), d_minus(D * n), d_plus(D * n) {}
+};
+
+// Ghost value m nodes beyond an edge whose last two values are `edge` and `inner`.
+template <class T>
+inline T extrapolate(T edge, T inner, int m) {
+  return edge + T(m) * (edge - inner);
+}
+
+// One Runge-Kutta stage: out = a * u0 + b * (in + dt * rate(in)) at every node, where rate is
+// the Lax-Friedrichs numerical Hamiltonian. On the final stage applies the avoid term and
+// returns max |out - u0|; otherwise returns 0.
+template <class Dyn, class T, class Scheme, Dissipation Diss, AvoidMode Avoid>
+T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, const T* u0, const T* l, T a,
+        T b, T dt, bool final_stage, T* out) {
+  constexpr int D = Dyn::kStateDim;
+  constexpr int W = Scheme::kWidth;
+  const int64_t n_last = g.shape()[D - 1];
+  const int64_t lines = g.size() / n_last;
+  T inv_dx[D];
+  for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
+  const T inf = std::numeric_limits<T>::infinity();
+  T max_change = 0;
+
+#pragma omp parallel reduction(max : max_change)
+  {
+    LineScratch<T, D, W> s(n_last);
+    LineContext<T, D> ctx;
+#pragma omp for schedule(static)
+    for (int64_t line = 0; line < lines; ++line) {
+      make_line<T, D>(g, tab, line, ctx);
+      const T* row = in + ctx.offset;
+
+      // Last axis: pad the line with ghost nodes, then differentiate along it.
+      {
+        T* pad = s.padded.data();
+        std::copy(row, row + n_last, pad + W);
+        for (int m = 1; m <= W; ++m) {
+          if (g.periodic()[D - 1]) {
+            pad[W - m] = row[((n_last - m) % n_last + n_last) % n_last];
+            pad[W + n_last - 1 + m] = row[(m - 1) % n_last];
+          } else {
+            pad[W - m] = extrapolate(row[0], row[1], m);
+            pad[W + n_last - 1 + m] = extrapolate(row[n_last - 1], row[n_last - 2], m);
+          }
+        }
+        T* dm = s.d_minus.data() + (D - 1) * n_last;
+        T* dp = s.d_plus.data() + (D - 1) * n_last;
+        const T* centre = pad + W;
+        const T h = inv_dx[D - 1];
+#pragma omp simd
+        for (int64_t c = 0; c < n_last; ++c) {
+          auto at = [&](int j) { return centre[c + j]; };
+          const auto d = Scheme::derivatives(at, h);
+          dm[c] = d.minus;
+          dp[c] = d.plus;
+        }
+      }
+
+      // Outer axes: gather the stencil of whole neighbouring lines.
+      for (int k = 0; k < D - 1; ++k) {
+        const int64_t n = g.shape()[k];
+        const int64_t stride = g.strides()[k];
+        const int64_t i = ctx.idx[k];
+        const T* lines_at[2 * W + 1];
+        for (int j = -W; j <= W; ++j) {
+          const int64_t ij = i + j;
+          if (ij >= 0 && ij < n) {
+            lines_at[j + W] = row + j * stride;
+          } else if (g.periodic()[k]) {
+            const int64_t wrapped = ((ij % n) + n) % n;
+            lines_at[j + W] = row + (wrapped - i) * stride;
+          } else {
+            const bool below = ij < 0;
+            const T* edge = row + ((below ? 0 : n - 1) - i) * stride;
+            const T* inner = edge + (below ? stride : -stride);
+            const int m = static_cast<int>(below ? -ij : ij - (n - 1));
+            T* ghost = s.ghosts.data() + (j + W) * n_last;
+            for (int64_t c = 0; c < n_last; ++c) ghost[c] = extrapolate(edge[c], inner[c], m);
+            lines_at[j + W] = ghost;
+          }
+        }
+        T* dm = s.d_minus.data() + k * n_last;
+        T* dp = s.d_plus.data() + k * n_last;
+        const T h = inv_dx[k];
+#pragma omp simd
+        for (int64_t c = 0; c < n_last; ++c) {
+          auto at = [&](int j) { return lines_at[j + W][c]; };
+          const auto d = Scheme::derivatives(at, h);
+          dm[c] = d.minus;
+          dp[c] = d.plus;
+        }
+      }
+
+      // Lax-Friedrichs Hamiltonian and the stage update.
+      T* out_row = out + ctx.offset;
+      const T* u0_row = u0 + ctx.offset;
+      const T* l_row = l + ctx.offset;
+      T line_change = 0;
+#pragma omp simd reduction(max : line_change)
+      for (int64_t c = 0; c < n_last; ++c) {
+        T p[D], p_lo[D], p_hi[D], alpha[D];
+        for (int k = 0; k < D; ++k) {
+          const T m = s.d_minus[k * n_last + c], pl = s.d_plus[k * n_last + c];
+          p[k] = T(0.5) * (m + pl);
+          if constexpr (Diss == Dissipation::Local) {
+            p_lo[k] = std::min(m, pl);
+            p_hi[k] = std::max(m, pl);
+          } else {
+            p_lo[k] = -inf;
+            p_hi[k] = inf;
+          }
+        }
+        const auto x = ctx.node(c);
+        dyn.max_abs_partials(x, p_lo, p_hi, alpha);
+        T rate = dyn.hamiltonian(x, p);
+        for (int k = 0; k < D; ++k)
+          rate += T(0.5) * alpha[k] * (s.d_plus[k * n_last + c] - s.d_minus[k * n_last + c]);
+        if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
+        T v = a * u0_row[c] + b * (row[c] + dt * rate);
+        if (final_stage) {
+          if constexpr (Avoid == AvoidMode::MinWithL) v = std::min(v, l_row[c]);
+          line_change = std::max(line_change, std::abs(v - u0_row[c]));
+        }
+        out_row[c] = v;
+      }
+      max_change = std::max(max_change, line_change);
+    }
+  }
+  return max_change;
+}
+
+template <class Dyn, class T, class Scheme, Dissipation Diss, AvoidMode Avoid>
+SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& horizons,
+                const SolverConfig& cfg, T* out, const ProgressCallback& progress) {
+  constexpr int D = Dyn::kStateDim;
+  const int64_t size = g.size();
+  const AxisTables<T> tab(g);
+  const RungeKuttaScheme rk = tvd_runge_kutta(cfg.rk_order);
+  const double rate_bound = max_cfl_rate<Dyn, T, D>(dyn, g, tab);
+  const double dt_max = rate_bound > 0 ? cfg.cfl / rate_bound : std::numeric_limits<double>::infinity();
+
+  std::vector<T> u(l, l + size), stage_a(size), stage_b(size);
+  SolveReport report;
+  report.time_step = dt_max;
+  double tau = 0.0;
+  for (size_t h = 0; h < horizons.size(); ++h) {
+    const double target = horizons[h];
+    const bool converge = std::isinf(target);
+    while (converge || tau < target) {
+      double dt = converge ? std::min(dt_max, cfg.max_horizon - tau) : std::min(dt_max, target - tau);
+      if (!std::isfinite(dt)) dt = converge ? 1.0 : target - tau;  // H vanishes: any step is exact
+      // Stages ping-pong between two buffers; the last writes into stage_a, then swaps with u.
+      const T* stage_in = u.data();
+      T change = 0;
+      for (int st = 0; st < rk.num_stages; ++st) {
+        const bool last = st == rk.num_stages - 1;
+        T* stage_out = ((rk.num_stages - 1 - st) % 2 == 0) ? stage_a.data() : stage_b.data();
+        change = sweep<Dyn, T, Scheme, Diss, Avoid>(dyn, g, tab, stage_in, u.data(), l, T(rk.stages[st].a),
+                                                    T(rk.stages[st].b), T(dt), last, stage_out);
+        stage_in = stage_out;
+      }
+      std::swap(u, stage_a);
+      tau += dt;
+      ++report.steps;
+      report.last_change_rate = double(change) / dt;
+      if (progress && !progress(tau, report.last_change_rate)) {
+        report.reason = StopReason::Cancelled;
+        report.final_time = tau;
+        return report;
+      }
+      if (converge) {
+        if (report.last_change_rate < cfg.convergence_tolerance) {
+          report.reason = StopReason::Converged;
+          break;
+        }
+        if (tau >= cfg.max_horizon) {
+          report.reason = StopReason::MaxHorizon;
+          break;
+        }
+      }
+    }
+    std::copy(u.begin(), u.end(), out + h * size);
+  }
+  report.final_time = tau;
+  return report;
+}
+
+template <class Dyn, class T, class Scheme, Dissipation Diss>
+SolveReport dispatch_avoid(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& hs,
+                           const SolverConfig& cfg, T* out, const ProgressCallback& pr) {
+  switch (cfg.avoid) {
+    case AvoidMode::MinWithL: return run<Dyn, T, Scheme, Diss, AvoidMode::MinWithL>(dyn, g, l, hs, cfg, out, pr);
+    case AvoidMode::MinHamiltonian:
+      return run<Dyn, T, Scheme, Diss, AvoidMode::MinHamiltonian>(dyn, g, l, hs, cfg, out, pr);
+    case AvoidMode::None: return run<Dyn, T, Scheme, Diss, AvoidMode::None>(dyn, g, l, hs, cfg, out, pr);
+  }
+  throw std::invalid_argument("solver: unknown avoid mode");
+}
+
+template <class Dyn, class T, class Scheme>
+SolveReport dispatch_dissipation(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& hs,
+                                 const SolverConfig& cfg, T* out, const ProgressCallback& pr) {
+  if (cfg.dissipation == Dissipation::Local)
+    return dispatch_avoid<Dyn, T, Scheme, Dissipation::Local>(dyn, g, l, hs, cfg, out, pr);
+  return dispatch_avoid<Dyn, T, Scheme, Dissipation::Global>(dyn, g, l, hs, cfg, out, pr);
+}
+
+inline void validate(const Grid& g, int state_dim, const std::vector<double>& horizons, const SolverConfig& cfg) {
+  if (g.ndim() != state_dim)
+    throw std::invalid_argument("solve: the grid has " + std::to_string(g.ndim()) + " axes but the dynamics have " +
+                                std::to_string(state_dim) + " states");
+  if (!(cfg.cfl > 0 && cfg.cfl <= 1)) throw std::invalid_argument("solve: the CFL number must lie in (0, 1]");
+  if (horizons.empty()) throw std::invalid_argument("solve: at least one horizon is needed");
+  double prev = 0;
+  for (double h : horizons) {
+    if (std::isnan(h) || h < 0) throw std::invalid_argument("solve: horizons must be non-negative look-back times");
+    if (h < prev) throw std::invalid_argument("solve: horizons must be non-decreasing");
+    prev = h;
+  }
+  if (!(cfg.max_horizon > 0) || !(cfg.convergence_tolerance > 0))
+    throw std::invalid_argument("solve: max_horizon and convergence_tolerance must be positive");
+}
+
+}  // namespace hjspar::detail
+
+namespace hjspar {
+
+template <class Dynamics, class T>
+SolveReport solve(const Dynamics& dynamics, const Grid& grid, const T* l, const std::vector<double>& horizons,
+                  const SolverConfig& config, T* out, const ProgressCallback& progress) {
+  detail::validate(grid, Dynamics::kStateDim, horizons, config);
+  switch (config.upwind) {
+    case UpwindScheme::FirstOrder:
+      return detail::dispatch_dissipation<Dynamics, T, FirstOrderScheme>(dynamics, grid, l, horizons, config, out,
+                                                                         progress);
+    case UpwindScheme::ENO2:
+      return detail::dispatch_dissipation<Dynamics, T, ENO2Scheme>(dynamics, grid, l, horizons, config, out, progress);
+    case UpwindScheme::WENO3:
+      return detail::dispatch_dissipation<Dynamics, T, WENO3Scheme>(dynamics, grid, l, horizons, config, out,
+                                                                    progress);
+    case UpwindScheme::WENO5:
+      return detail::dispatch_dissipation<Dynamics, T, WENO5Scheme>(dynamics, grid, l, horizons, config, out,
+                                                                    progress);
+  }
+  throw std::invalid_argument("solve: unknown upwind scheme");
+}
+
+}  // namespace hjspar
+
+#define HJSPAR_INSTANTIATE_SOLVE(Model)                                                                    \
+  template hjspar::SolveReport hjspar::solve<hjspar::Model, float>(                                        \
+      const hjspar::Model&, const hjspar::Grid&, const float*, const std::vector<double>&,                 \
+      const hjspar::SolverConfig&, float*, const hjspar::ProgressCallback&);                               \
+  template hjspar::SolveReport hjspar::solve<hjspar::Model, double>(                                       \
+      const hjspar::Model&, const hjspar::Grid&, const double*, const std::vector<double>&,                \
+      const hjspar::SolverConfig&, double*, const hjspar::ProgressCallback&);

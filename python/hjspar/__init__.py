@@ -1,0 +1,23 @@
+"""hjspar: Hamilton-Jacobi reachability for safe reinforcement learning in autonomous racing.
+
+The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) runs in C++ with
+OpenMP; everything above it (tracks, the racing env, agents) is built on these pieces.
+"""
+
+from hjspar import dynamics
+from hjspar.grid import Grid
+from hjspar.settings import SolverSettings
+from hjspar.solver import solve
+from hjspar.value import SolveInfo, Value, load_value
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Grid",
+    "SolveInfo",
+    "SolverSettings",
+    "Value",
+    "dynamics",
+    "load_value",
+    "solve",
+]

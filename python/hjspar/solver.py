@@ -1,0 +1,118 @@
+"""``solve``: the level-set solver for avoid (safety) problems, in hj_reachability's spirit."""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from hjspar._native import core
+from hjspar.dynamics import Dynamics
+from hjspar.grid import Grid
+from hjspar.settings import SolverSettings
+from hjspar.value import SolveInfo, Value
+
+__all__ = ["solve", "available_memory_bytes"]
+
+Progress = Callable[[float, float], bool | None]
+
+
+def available_memory_bytes() -> int:
+    """Memory the machine can still give (MemAvailable on Linux)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+
+
+def _horizons(horizon: float | Sequence[float] | None) -> tuple[list[float], bool]:
+    """The look-back times to return and whether a list was asked for."""
+    if horizon is None:
+        return [math.inf], False
+    if np.ndim(horizon) == 0:
+        return [float(horizon)], False  # type: ignore[arg-type]
+    hs = [float(h) for h in horizon]  # type: ignore[union-attr]
+    if not hs:
+        raise ValueError("solve: horizon list is empty")
+    return hs, True
+
+
+def solve(
+    settings: SolverSettings,
+    dynamics: Dynamics,
+    grid: Grid,
+    l: np.ndarray,
+    horizon: float | Sequence[float] | None = None,
+    progress: Progress | None = None,
+) -> Value:
+    """Computes the safety value V(x) = max_u min_{t <= T} l(x(t)) on ``grid``.
+
+    Args:
+        settings: schemes and tolerances (:meth:`SolverSettings.with_accuracy` for presets).
+        dynamics: the model; its controls maximise the value.
+        grid: the state grid; its axis count must match the model's state dimension.
+        l: the signed distance to the failure set on the grid (positive where allowed).
+        horizon: look-back time T in seconds; ``None`` runs until converged (max |dV|/dtau below
+            ``settings.convergence_tolerance``, giving up at ``settings.max_horizon``). A sequence
+            of non-decreasing times returns values stacked along a new first axis (a time of 0
+            gives ``l`` itself, as hj_reachability's ``values[0]``).
+        progress: called after every time step with (look-back time, max |dV|/dtau); returning
+            ``False`` cancels the solve.
+
+    Returns:
+        a :class:`Value` holding the values (``settings.dtype``), the grid, dynamics and settings.
+    """
+    if not isinstance(grid, Grid):
+        raise TypeError(f"solve: grid must be an hjspar.Grid, got {type(grid).__name__}")
+    if not isinstance(dynamics, Dynamics):
+        raise TypeError(f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}")
+    if grid.ndim != dynamics.state_dim:
+        raise ValueError(
+            f"solve: the grid has {grid.ndim} axes but {type(dynamics).__name__} has "
+            f"{dynamics.state_dim} states {dynamics.state_names}"
+        )
+    l = np.asarray(l)
+    if l.shape != grid.shape:
+        raise ValueError(f"solve: l has shape {l.shape}, the grid has shape {grid.shape}")
+    if not np.issubdtype(l.dtype, np.number):
+        raise ValueError(f"solve: l must be numeric, got dtype {l.dtype}")
+    horizons, stacked = _horizons(horizon)
+    for h in horizons:
+        if math.isnan(h) or h < 0:
+            raise ValueError(f"solve: horizons are look-back times and must be >= 0, got {h}")
+    if any(b < a for a, b in zip(horizons, horizons[1:])):
+        raise ValueError(f"solve: horizons must be non-decreasing, got {horizons}")
+    if math.isinf(horizons[-1]) and any(math.isinf(h) for h in horizons[:-1]):
+        raise ValueError("solve: only the last horizon may be infinite (converge)")
+
+    dtype = settings.numpy_dtype
+    needed = core.scratch_bytes(grid._core, dtype.itemsize, core.max_threads())
+    needed += (len(horizons) + 1) * grid.size * dtype.itemsize
+    available = available_memory_bytes()
+    if needed > available:
+        raise ValueError(
+            f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells but only "
+            f"{available / 2**30:.2f} GiB is available; use a coarser grid or fewer horizons"
+        )
+    l_typed = np.ascontiguousarray(l, dtype=dtype)
+    if not np.all(np.isfinite(l_typed)):
+        raise ValueError("solve: l has non-finite entries (NaN or inf); it must be finite on every node")
+
+    values, report = core.solve(
+        dynamics.core, grid._core, l_typed, horizons, settings.to_config(), progress
+    )
+    info = SolveInfo.from_report(report)
+    return Value(
+        values=values if stacked else values[0],
+        grid=grid,
+        dynamics=dynamics,
+        settings=settings,
+        times=np.asarray(horizons, dtype=np.float64) if stacked else None,
+        info=info,
+    )
