@@ -11,6 +11,7 @@ PYBIND11_MODULE(_core, m) {
   m.attr("openmp") = false;
 #endif
   hjspar::bindings::register_grid(m);
+  hjspar::bindings::register_vehicle(m);
   hjspar::bindings::register_dynamics(m);
   hjspar::bindings::register_solver(m);
 }

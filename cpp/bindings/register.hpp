@@ -7,6 +7,7 @@ namespace hjspar::bindings {
 namespace py = pybind11;
 
 void register_grid(py::module_& m);
+void register_vehicle(py::module_& m);
 void register_dynamics(py::module_& m);
 void register_solver(py::module_& m);
 
