@@ -25,14 +25,21 @@
 
 namespace hjspar::detail {
 
+// Line loops run over the line length rounded up to a whole number of SIMD lanes, so no node
+// falls into a scalar remainder loop (lines are short: 36 nodes for a heading axis). The extra
+// lanes compute garbage from the buffers' tail padding and are never written back.
+constexpr int64_t kLanes = 16;
+inline int64_t padded_length(int64_t n) { return (n + kLanes - 1) / kLanes * kLanes; }
+
 // Per-axis coordinate tables (and their cosine and sine) in the solver's precision.
 template <class T>
 struct AxisTables {
   std::vector<std::vector<T>> coord, cos, sin;
   explicit AxisTables(const Grid& g) : coord(g.ndim()), cos(g.ndim()), sin(g.ndim()) {
     for (int k = 0; k < g.ndim(); ++k) {
-      for (int64_t i = 0; i < g.shape()[k]; ++i) {
-        const double x = g.coordinate(k, i);
+      const int64_t n = k == g.ndim() - 1 ? padded_length(g.shape()[k]) : g.shape()[k];
+      for (int64_t i = 0; i < n; ++i) {
+        const double x = g.coordinate(k, std::min(i, g.shape()[k] - 1));
         coord[k].push_back(T(x));
         cos[k].push_back(T(std::cos(x)));
         sin[k].push_back(T(std::sin(x)));
@@ -45,6 +52,7 @@ struct AxisTables {
 // table lookups along the last one.
 template <class T, int D>
 struct LineNodeState {
+  using value_type = T;
   const T* fixed_x;  // D - 1 entries
   const T* fixed_cos;
   const T* fixed_sin;
@@ -89,6 +97,32 @@ inline void make_line(const Grid& g, const AxisTables<T>& tab, int64_t line, Lin
   ctx.last_sin = tab.sin[D - 1].data();
 }
 
+// Views of the line scratch for node c: component k of a per-axis array lives at base[k n + c].
+template <class T>
+struct StridedRead {
+  const T* base;
+  int64_t n, c;
+  T operator[](int k) const { return base[k * n + c]; }
+};
+template <class T>
+struct StridedWrite {
+  T* base;
+  int64_t n, c;
+  T& operator[](int k) const { return base[k * n + c]; }
+};
+// The local costate box [p - |h|, p + |h|] from the mean p and half-difference h of D- and D+.
+template <class T, int Sign>
+struct LocalBound {
+  const T* mean;
+  const T* half_diff;
+  int64_t n, c;
+  T operator[](int k) const { return mean[k * n + c] + T(Sign) * std::abs(half_diff[k * n + c]); }
+};
+template <class T, int Sign>
+struct Unbounded {
+  T operator[](int) const { return T(Sign) * std::numeric_limits<T>::infinity(); }
+};
+
 // Largest sum_i alpha_i(x) / dx_i over the grid: the CFL bound 1 / dt_max.
 template <class Dyn, class T, int D>
 double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
@@ -96,9 +130,6 @@ double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
   const int64_t lines = g.size() / n_last;
   T inv_dx[D];
   for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
-  const T inf = std::numeric_limits<T>::infinity();
-  T p_lo[D], p_hi[D];
-  for (int k = 0; k < D; ++k) p_lo[k] = -inf, p_hi[k] = inf;
   double rate = 0.0;
 #pragma omp parallel for schedule(static) reduction(max : rate)
   for (int64_t line = 0; line < lines; ++line) {
@@ -106,7 +137,7 @@ double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
     make_line<T, D>(g, tab, line, ctx);
     for (int64_t c = 0; c < n_last; ++c) {
       T alpha[D];
-      dyn.max_abs_partials(ctx.node(c), p_lo, p_hi, alpha);
+      dyn.max_abs_partials(ctx.node(c), Unbounded<T, -1>{}, Unbounded<T, 1>{}, alpha);
       double s = 0;
       for (int k = 0; k < D; ++k) s += double(alpha[k] * inv_dx[k]);
       rate = std::max(rate, s);
@@ -121,14 +152,60 @@ struct LineScratch {
   std::vector<T> padded;          // the line itself with W ghost nodes on each side
   std::vector<T> ghosts;          // ghost lines for a non-periodic outer axis, by stencil slot
   std::vector<T> d_minus, d_plus; // D x n_last one-sided derivatives
+  std::vector<T> alpha;            // D x n_last dissipation coefficients
+  std::vector<T> result;           // the stage's new values for the line
+  // n: the padded line length (every per-axis array has n entries per axis).
   explicit LineScratch(int64_t n)
-      : padded(n + 2 * W), ghosts((2 * W + 1) * n), d_minus(D * n), d_plus(D * n) {}
+      : padded(n + 2 * W, T(0)), ghosts((2 * W + 1) * n), d_minus(D * n), d_plus(D * n), alpha(D * n),
+        result(n) {}
 };
 
 // Ghost value m nodes beyond an edge whose last two values are `edge` and `inner`.
 template <class T>
 inline T extrapolate(T edge, T inner, int m) {
   return edge + T(m) * (edge - inner);
+}
+
+// The stage update of one line from its one-sided derivatives: out = a u0 + b (in + dt rate).
+// Returns max |out - u0| on the final stage (where the avoid term is applied), else 0.
+template <class Dyn, class T, Dissipation Diss, AvoidMode Avoid, bool Final, int W, int D>
+T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>& s, int64_t n, int64_t n_pad,
+              const T* __restrict in, const T* __restrict u0, const T* __restrict l, T a, T b, T dt,
+              T* __restrict out) {
+  // D- and D+ become the mean costate and the half difference, in place.
+  T* __restrict mean = s.d_minus.data();
+  T* __restrict half_diff = s.d_plus.data();
+  T* __restrict alpha = s.alpha.data();
+  T* __restrict result = s.result.data();
+#pragma omp simd
+  for (int64_t i = 0; i < D * n_pad; ++i) {
+    const T m = mean[i], p = half_diff[i];
+    mean[i] = T(0.5) * (m + p);
+    half_diff[i] = T(0.5) * (p - m);
+  }
+#pragma omp simd
+  for (int64_t c = 0; c < n_pad; ++c) {
+    const auto x = ctx.node(c);
+    if constexpr (Diss == Dissipation::Local) {
+      dyn.max_abs_partials(x, LocalBound<T, -1>{mean, half_diff, n_pad, c},
+                           LocalBound<T, 1>{mean, half_diff, n_pad, c}, StridedWrite<T>{alpha, n_pad, c});
+    } else {
+      dyn.max_abs_partials(x, Unbounded<T, -1>{}, Unbounded<T, 1>{}, StridedWrite<T>{alpha, n_pad, c});
+    }
+    T rate = dyn.hamiltonian(x, StridedRead<T>{mean, n_pad, c});
+    for (int k = 0; k < D; ++k) rate += alpha[k * n_pad + c] * half_diff[k * n_pad + c];
+    if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
+    T v = a * u0[c] + b * (in[c] + dt * rate);
+    if constexpr (Final && Avoid == AvoidMode::MinWithL) v = std::min(v, l[c]);
+    result[c] = v;
+  }
+  T change = 0;
+  if constexpr (Final) {
+#pragma omp simd reduction(max : change)
+    for (int64_t c = 0; c < n; ++c) change = std::max(change, std::abs(result[c] - u0[c]));
+  }
+  std::copy(result, result + n, out);
+  return change;
 }
 
 // One Runge-Kutta stage: out = a * u0 + b * (in + dt * rate(in)) at every node, where rate is
@@ -140,15 +217,15 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
   constexpr int D = Dyn::kStateDim;
   constexpr int W = Scheme::kWidth;
   const int64_t n_last = g.shape()[D - 1];
+  const int64_t n_pad = padded_length(n_last);
   const int64_t lines = g.size() / n_last;
   T inv_dx[D];
   for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
-  const T inf = std::numeric_limits<T>::infinity();
   T max_change = 0;
 
 #pragma omp parallel reduction(max : max_change)
   {
-    LineScratch<T, D, W> s(n_last);
+    LineScratch<T, D, W> s(n_pad);
     LineContext<T, D> ctx;
 #pragma omp for schedule(static)
     for (int64_t line = 0; line < lines; ++line) {
@@ -168,12 +245,12 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
             pad[W + n_last - 1 + m] = extrapolate(row[n_last - 1], row[n_last - 2], m);
           }
         }
-        T* dm = s.d_minus.data() + (D - 1) * n_last;
-        T* dp = s.d_plus.data() + (D - 1) * n_last;
+        T* dm = s.d_minus.data() + (D - 1) * n_pad;
+        T* dp = s.d_plus.data() + (D - 1) * n_pad;
         const T* centre = pad + W;
         const T h = inv_dx[D - 1];
 #pragma omp simd
-        for (int64_t c = 0; c < n_last; ++c) {
+        for (int64_t c = 0; c < n_pad; ++c) {
           auto at = [&](int j) { return centre[c + j]; };
           const auto d = Scheme::derivatives(at, h);
           dm[c] = d.minus;
@@ -199,16 +276,16 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
             const T* edge = row + ((below ? 0 : n - 1) - i) * stride;
             const T* inner = edge + (below ? stride : -stride);
             const int m = static_cast<int>(below ? -ij : ij - (n - 1));
-            T* ghost = s.ghosts.data() + (j + W) * n_last;
-            for (int64_t c = 0; c < n_last; ++c) ghost[c] = extrapolate(edge[c], inner[c], m);
+            T* ghost = s.ghosts.data() + (j + W) * n_pad;
+            for (int64_t c = 0; c < n_pad; ++c) ghost[c] = extrapolate(edge[c], inner[c], m);
             lines_at[j + W] = ghost;
           }
         }
-        T* dm = s.d_minus.data() + k * n_last;
-        T* dp = s.d_plus.data() + k * n_last;
+        T* dm = s.d_minus.data() + k * n_pad;
+        T* dp = s.d_plus.data() + k * n_pad;
         const T h = inv_dx[k];
 #pragma omp simd
-        for (int64_t c = 0; c < n_last; ++c) {
+        for (int64_t c = 0; c < n_pad; ++c) {
           auto at = [&](int j) { return lines_at[j + W][c]; };
           const auto d = Scheme::derivatives(at, h);
           dm[c] = d.minus;
@@ -217,41 +294,23 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
       }
 
       // Lax-Friedrichs Hamiltonian and the stage update.
-      T* out_row = out + ctx.offset;
-      const T* u0_row = u0 + ctx.offset;
-      const T* l_row = l + ctx.offset;
-      T line_change = 0;
-#pragma omp simd reduction(max : line_change)
-      for (int64_t c = 0; c < n_last; ++c) {
-        T p[D], p_lo[D], p_hi[D], alpha[D];
-        for (int k = 0; k < D; ++k) {
-          const T m = s.d_minus[k * n_last + c], pl = s.d_plus[k * n_last + c];
-          p[k] = T(0.5) * (m + pl);
-          if constexpr (Diss == Dissipation::Local) {
-            p_lo[k] = std::min(m, pl);
-            p_hi[k] = std::max(m, pl);
-          } else {
-            p_lo[k] = -inf;
-            p_hi[k] = inf;
-          }
-        }
-        const auto x = ctx.node(c);
-        dyn.max_abs_partials(x, p_lo, p_hi, alpha);
-        T rate = dyn.hamiltonian(x, p);
-        for (int k = 0; k < D; ++k)
-          rate += T(0.5) * alpha[k] * (s.d_plus[k * n_last + c] - s.d_minus[k * n_last + c]);
-        if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
-        T v = a * u0_row[c] + b * (row[c] + dt * rate);
-        if (final_stage) {
-          if constexpr (Avoid == AvoidMode::MinWithL) v = std::min(v, l_row[c]);
-          line_change = std::max(line_change, std::abs(v - u0_row[c]));
-        }
-        out_row[c] = v;
-      }
+      const T line_change =
+          final_stage ? update_line<Dyn, T, Diss, Avoid, true>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
+                                                               l + ctx.offset, a, b, dt, out + ctx.offset)
+                      : update_line<Dyn, T, Diss, Avoid, false>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
+                                                                l + ctx.offset, a, b, dt, out + ctx.offset);
       max_change = std::max(max_change, line_change);
     }
   }
   return max_change;
+}
+
+template <class T>
+T max_abs_difference(const T* a, const T* b, int64_t n) {
+  T m = 0;
+#pragma omp parallel for simd schedule(static) reduction(max : m)
+  for (int64_t i = 0; i < n; ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  return m;
 }
 
 template <class Dyn, class T, class Scheme, Dissipation Diss, AvoidMode Avoid>
@@ -264,16 +323,28 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
   const double rate_bound = max_cfl_rate<Dyn, T, D>(dyn, g, tab);
   const double dt_max = rate_bound > 0 ? cfg.cfl / rate_bound : std::numeric_limits<double>::infinity();
 
-  std::vector<T> u(l, l + size), stage_a(size), stage_b(size);
+  // Every array a sweep reads carries kLanes nodes of tail padding (see kLanes).
+  const int64_t padded_size = size + kLanes;
+  std::vector<T> l_padded(padded_size, T(0)), u(padded_size, T(0)), stage_a(padded_size, T(0)),
+      stage_b(padded_size, T(0));
+  std::copy(l, l + size, l_padded.begin());
+  std::copy(l, l + size, u.begin());
+  l = l_padded.data();
   SolveReport report;
   report.time_step = dt_max;
   double tau = 0.0;
+  std::vector<T> snapshot;  // V one convergence window ago
+  double snapshot_time = 0.0;
   for (size_t h = 0; h < horizons.size(); ++h) {
     const double target = horizons[h];
     const bool converge = std::isinf(target);
+    if (converge) {
+      snapshot.assign(u.begin(), u.begin() + size);
+      snapshot_time = tau;
+    }
     while (converge || tau < target) {
       double dt = converge ? std::min(dt_max, cfg.max_horizon - tau) : std::min(dt_max, target - tau);
-      if (!std::isfinite(dt)) dt = converge ? 1.0 : target - tau;  // H vanishes: any step is exact
+      if (!std::isfinite(dt)) dt = converge ? cfg.convergence_window : target - tau;  // H == 0: exact
       // Stages ping-pong between two buffers; the last writes into stage_a, then swaps with u.
       const T* stage_in = u.data();
       T change = 0;
@@ -293,18 +364,21 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
         report.final_time = tau;
         return report;
       }
-      if (converge) {
+      if (converge && tau - snapshot_time >= cfg.convergence_window * (1 - 1e-9)) {
+        report.last_change_rate = double(max_abs_difference(u.data(), snapshot.data(), size)) / (tau - snapshot_time);
         if (report.last_change_rate < cfg.convergence_tolerance) {
           report.reason = StopReason::Converged;
           break;
         }
-        if (tau >= cfg.max_horizon) {
-          report.reason = StopReason::MaxHorizon;
-          break;
-        }
+        std::copy(u.begin(), u.begin() + size, snapshot.begin());
+        snapshot_time = tau;
+      }
+      if (converge && tau >= cfg.max_horizon) {
+        report.reason = StopReason::MaxHorizon;
+        break;
       }
     }
-    std::copy(u.begin(), u.end(), out + h * size);
+    std::copy(u.begin(), u.begin() + size, out + h * size);
   }
   report.final_time = tau;
   return report;
@@ -342,8 +416,8 @@ inline void validate(const Grid& g, int state_dim, const std::vector<double>& ho
     if (h < prev) throw std::invalid_argument("solve: horizons must be non-decreasing");
     prev = h;
   }
-  if (!(cfg.max_horizon > 0) || !(cfg.convergence_tolerance > 0))
-    throw std::invalid_argument("solve: max_horizon and convergence_tolerance must be positive");
+  if (!(cfg.max_horizon > 0) || !(cfg.convergence_tolerance > 0) || !(cfg.convergence_window > 0))
+    throw std::invalid_argument("solve: max_horizon, convergence_tolerance and convergence_window must be positive");
 }
 
 }  // namespace hjspar::detail

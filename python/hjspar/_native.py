@@ -10,7 +10,8 @@ except ImportError as err:  # pragma: no cover - exercised only on broken instal
         f"{err}. Build and install it from the source tree with "
         "`pip install torch==2.13.0 && pip install .` (a C++17 compiler and CMake are needed; "
         "OpenMP is used when the compiler has it). For development: "
-        "`pip install --no-build-isolation -e .` after `pip install scikit-build-core pybind11 cmeel-eigen`."
+        "`pip install scikit-build-core pybind11 cmeel-eigen` then "
+        "`pip install --no-build-isolation -e .`."
     ) from err
 
 __all__ = ["core"]

@@ -95,7 +95,7 @@ class DoubleIntegrator(Dynamics):
 
 @dataclasses.dataclass(frozen=True)
 class DubinsCar(Dynamics):
-    """Constant-speed Dubins car. State (x, y, theta), control (turn rate,), |w| <= max_turn_rate."""
+    """Dubins car at constant speed. State (x, y, theta), control (w,), |w| <= max_turn_rate."""
 
     speed: float = 1.0
     max_turn_rate: float = 1.0
@@ -151,6 +151,8 @@ def dynamics_from_dict(d: dict) -> Dynamics:
     try:
         cls = _MODELS[d["model"]]
     except KeyError as err:
-        raise ValueError(f"unknown dynamics model {d.get('model')!r}; known: {sorted(_MODELS)}") from err
+        raise ValueError(
+            f"unknown dynamics model {d.get('model')!r}; known: {sorted(_MODELS)}"
+        ) from err
     params = {k: _from_jsonable(v) for k, v in d.get("params", {}).items()}
     return cls(**params)

@@ -14,8 +14,8 @@ class Grid:
     """A uniform N-dimensional grid of nodes.
 
     Non-periodic axes hold ``shape[k]`` nodes from ``lo[k]`` to ``hi[k]`` inclusive. Periodic axes
-    (``periodic_dims``) hold ``shape[k]`` nodes from ``lo[k]`` up to, but excluding, ``hi[k]``, which
-    is the same point as ``lo[k]``. Values on the grid are C-ordered arrays of ``shape``.
+    (``periodic_dims``) hold ``shape[k]`` nodes from ``lo[k]`` up to, but excluding, ``hi[k]``,
+    which is the same point as ``lo[k]``. Values on the grid are C-ordered arrays of ``shape``.
     """
 
     def __init__(

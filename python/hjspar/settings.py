@@ -38,8 +38,11 @@ class SolverSettings:
         avoid: ``"min_with_l"`` applies V <- min(V, l) after each step (the HJI variational
             inequality); ``"min_hamiltonian"`` integrates min(H, 0) instead (hj_reachability's
             backwards_reachable_tube); ``"none"`` solves the plain PDE.
-        convergence_tolerance: when solving to convergence, stop once max |dV|/dtau is below this
-            (value units per second of look-back).
+        convergence_tolerance: when solving to convergence, stop once max |dV|/dtau, measured
+            over the last ``convergence_window`` seconds of look-back, is below this (value units
+            per second). The window lets through the tiny limit cycles that ENO/WENO stencil
+            switching sustains near kinks of V while still catching real drift.
+        convergence_window: seconds of look-back between convergence checks.
         max_horizon: give up converging at this look-back time (seconds).
         dtype: ``"float32"`` (default) or ``"float64"``.
     """
@@ -50,6 +53,7 @@ class SolverSettings:
     cfl: float = 0.75
     avoid: AvoidMode = "min_with_l"
     convergence_tolerance: float = 1e-3
+    convergence_window: float = 0.5
     max_horizon: float = 100.0
     dtype: Literal["float32", "float64"] = "float32"
 
@@ -59,17 +63,24 @@ class SolverSettings:
         if self.time_integrator_order not in (1, 2, 3):
             raise ValueError("SolverSettings.time_integrator_order must be 1, 2 or 3")
         if self.dissipation not in ("global", "local"):
-            raise ValueError(f"SolverSettings.dissipation: expected 'global' or 'local', got {self.dissipation!r}")
+            raise ValueError(
+                "SolverSettings.dissipation: expected 'global' or 'local', "
+                f"got {self.dissipation!r}"
+            )
         if not (0.0 < self.cfl <= 1.0):
             raise ValueError(f"SolverSettings.cfl must lie in (0, 1], got {self.cfl}")
         if self.avoid not in ("min_with_l", "min_hamiltonian", "none"):
             raise ValueError(f"SolverSettings.avoid: unknown mode {self.avoid!r}")
         if not (self.convergence_tolerance > 0 and math.isfinite(self.convergence_tolerance)):
             raise ValueError("SolverSettings.convergence_tolerance must be positive and finite")
+        if not (self.convergence_window > 0 and math.isfinite(self.convergence_window)):
+            raise ValueError("SolverSettings.convergence_window must be positive and finite")
         if not (self.max_horizon > 0 and math.isfinite(self.max_horizon)):
             raise ValueError("SolverSettings.max_horizon must be positive and finite")
         if self.dtype not in ("float32", "float64"):
-            raise ValueError(f"SolverSettings.dtype must be 'float32' or 'float64', got {self.dtype!r}")
+            raise ValueError(
+                f"SolverSettings.dtype must be 'float32' or 'float64', got {self.dtype!r}"
+            )
 
     @classmethod
     def with_accuracy(cls, accuracy: Accuracy, **overrides: object) -> SolverSettings:
@@ -78,7 +89,9 @@ class SolverSettings:
         try:
             scheme, order = _PRESETS[accuracy]
         except KeyError as err:
-            raise ValueError(f"unknown accuracy {accuracy!r}; choose one of {sorted(_PRESETS)}") from err
+            raise ValueError(
+                f"unknown accuracy {accuracy!r}; choose one of {sorted(_PRESETS)}"
+            ) from err
         return cls(upwind_scheme=scheme, time_integrator_order=order, **overrides)  # type: ignore[arg-type]
 
     @property
@@ -89,10 +102,13 @@ class SolverSettings:
         cfg = core.SolverConfig()
         cfg.upwind = getattr(core.UpwindScheme, self.upwind_scheme)
         cfg.rk_order = self.time_integrator_order
-        cfg.dissipation = core.Dissipation.global_ if self.dissipation == "global" else core.Dissipation.local
+        cfg.dissipation = (
+            core.Dissipation.global_ if self.dissipation == "global" else core.Dissipation.local
+        )
         cfg.cfl = self.cfl
         cfg.avoid = getattr(core.AvoidMode, self.avoid)
         cfg.convergence_tolerance = self.convergence_tolerance
+        cfg.convergence_window = self.convergence_window
         cfg.max_horizon = self.max_horizon
         return cfg
 

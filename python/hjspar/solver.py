@@ -71,7 +71,9 @@ def solve(
     if not isinstance(grid, Grid):
         raise TypeError(f"solve: grid must be an hjspar.Grid, got {type(grid).__name__}")
     if not isinstance(dynamics, Dynamics):
-        raise TypeError(f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}")
+        raise TypeError(
+            f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}"
+        )
     if grid.ndim != dynamics.state_dim:
         raise ValueError(
             f"solve: the grid has {grid.ndim} axes but {type(dynamics).__name__} has "
@@ -86,7 +88,7 @@ def solve(
     for h in horizons:
         if math.isnan(h) or h < 0:
             raise ValueError(f"solve: horizons are look-back times and must be >= 0, got {h}")
-    if any(b < a for a, b in zip(horizons, horizons[1:])):
+    if any(b < a for a, b in zip(horizons, horizons[1:], strict=False)):
         raise ValueError(f"solve: horizons must be non-decreasing, got {horizons}")
     if math.isinf(horizons[-1]) and any(math.isinf(h) for h in horizons[:-1]):
         raise ValueError("solve: only the last horizon may be infinite (converge)")
@@ -97,12 +99,15 @@ def solve(
     available = available_memory_bytes()
     if needed > available:
         raise ValueError(
-            f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells but only "
+            f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells "
+            "but only "
             f"{available / 2**30:.2f} GiB is available; use a coarser grid or fewer horizons"
         )
     l_typed = np.ascontiguousarray(l, dtype=dtype)
     if not np.all(np.isfinite(l_typed)):
-        raise ValueError("solve: l has non-finite entries (NaN or inf); it must be finite on every node")
+        raise ValueError(
+            "solve: l has non-finite entries (NaN or inf); it must be finite on every node"
+        )
 
     values, report = core.solve(
         dynamics.core, grid._core, l_typed, horizons, settings.to_config(), progress

@@ -115,7 +115,7 @@ def load_value(path: str | os.PathLike[str]) -> Value:
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["metadata"]))
             values = data["values"]
-            times = data["times"] if "times" in data else None
+            times = data.get("times")
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: not a readable hjspar value file ({err})") from err
     if meta.get("format") != VALUE_FORMAT:

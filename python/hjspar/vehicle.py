@@ -25,7 +25,7 @@ def scale_action(action: np.ndarray) -> np.ndarray:
 
 
 def normalise_control(control: np.ndarray) -> np.ndarray:
-    """[front wheel angle rad, accel m/s^2] -> normalised [steer, accel] (inverse of scale_action)."""
+    """[front wheel angle rad, accel m/s^2] -> normalised [steer, accel] (inverts scale_action)."""
     c = np.asarray(control, dtype=np.float64)
     steer = c[..., 0] / MAX_STEER
     accel = np.where(c[..., 1] >= 0, c[..., 1] / ACCEL_MAX, -c[..., 1] / ACCEL_MIN)

@@ -2,15 +2,18 @@
 //
 // A model is a plain struct with:
 //   static constexpr int kStateDim, kControlDim;  static constexpr const char* kName;
-//   template <class T, class S> T hamiltonian(const S& x, const T* p) const;
+//   template <class S, class P> value_t<S> hamiltonian(const S& x, const P& p) const;
 //        H(x, p) = max_u <f(x, u), p>: the controls maximise the safety value.
-//   template <class T, class S> void max_abs_partials(const S& x, const T* p_lo, const T* p_hi, T* alpha) const;
-//        alpha_i >= |dH/dp_i| at x for every costate p in the box [p_lo, p_hi] (which may be
+//   template <class S, class PL, class PH, class A>
+//   void max_abs_partials(const S& x, const PL& p_lo, const PH& p_hi, A&& alpha) const;
+//        alpha[i] >= |dH/dp_i| at x for every costate p in the box [p_lo, p_hi] (which may be
 //        unbounded): the Lax-Friedrichs dissipation and, over all costates, the CFL step.
 //   template <class T, class S> void optimal_control(const S& x, const T* p, T* u) const;
 //        the argmax of the Hamiltonian, in the model's own control order and units.
 //   template <class T, class S> void dynamics(const S& x, const T* u, T* dxdt) const;  // f(x, u)
-// S is a state accessor (x(i), cos(i), sin(i)); see state.hpp. To add a model: write such a
+// S is a state accessor (x(i), cos(i), sin(i), value_type); see state.hpp. Costates p and the
+// alpha output are indexable (p[i]): plain pointers for point queries, strided views into the
+// solver's scratch in grid sweeps (so the sweep's inner loop stays vectorisable). To add a model: write such a
 // struct here, list it in HJSPAR_FOR_EACH_DYNAMICS below, and bind its constructor in
 // cpp/bindings/register_dynamics.cpp.
 #pragma once
@@ -21,6 +24,9 @@
 #include <string>
 
 namespace hjspar {
+
+template <class S>
+using value_t = typename S::value_type;
 
 namespace detail {
 template <class T>
@@ -48,12 +54,14 @@ struct DoubleIntegrator {
   explicit DoubleIntegrator(double max_accel_ = 1.0) : max_accel(max_accel_) {
     detail::require(max_accel > 0 && std::isfinite(max_accel), "DoubleIntegrator: max_accel must be positive");
   }
-  template <class T, class S>
-  T hamiltonian(const S& x, const T* p) const {
+  template <class S, class P>
+  value_t<S> hamiltonian(const S& x, const P& p) const {
+    using T = value_t<S>;
     return x.x(1) * p[0] + T(max_accel) * std::abs(p[1]);
   }
-  template <class T, class S>
-  void max_abs_partials(const S& x, const T*, const T*, T* alpha) const {
+  template <class S, class PL, class PH, class A>
+  void max_abs_partials(const S& x, const PL&, const PH&, A&& alpha) const {
+    using T = value_t<S>;
     alpha[0] = std::abs(x.x(1));
     alpha[1] = T(max_accel);
   }
@@ -80,12 +88,14 @@ struct DubinsCar {
     detail::require(std::isfinite(speed), "DubinsCar: speed must be finite");
     detail::require(max_turn_rate > 0 && std::isfinite(max_turn_rate), "DubinsCar: max_turn_rate must be positive");
   }
-  template <class T, class S>
-  T hamiltonian(const S& x, const T* p) const {
+  template <class S, class P>
+  value_t<S> hamiltonian(const S& x, const P& p) const {
+    using T = value_t<S>;
     return T(speed) * (x.cos(2) * p[0] + x.sin(2) * p[1]) + T(max_turn_rate) * std::abs(p[2]);
   }
-  template <class T, class S>
-  void max_abs_partials(const S& x, const T*, const T*, T* alpha) const {
+  template <class S, class PL, class PH, class A>
+  void max_abs_partials(const S& x, const PL&, const PH&, A&& alpha) const {
+    using T = value_t<S>;
     alpha[0] = std::abs(T(speed) * x.cos(2));
     alpha[1] = std::abs(T(speed) * x.sin(2));
     alpha[2] = T(max_turn_rate);
@@ -135,8 +145,9 @@ struct KinematicCar {
   template <class T>
   T accel_hi(T v) const { return v >= T(speed_max) ? std::min(T(0), T(accel_max)) : T(accel_max); }
 
-  template <class T, class S>
-  T hamiltonian(const S& x, const T* p) const {
+  template <class S, class P>
+  value_t<S> hamiltonian(const S& x, const P& p) const {
+    using T = value_t<S>;
     const T v = x.x(2);
     const T yaw_gain = v * p[3] / T(wheelbase);
     return v * (x.cos(3) * p[0] + x.sin(3) * p[1]) + detail::bang_bang(p[2], accel_lo(v), accel_hi(v)) +
@@ -144,8 +155,9 @@ struct KinematicCar {
   }
   // dH/dp_v is the optimal acceleration and dH/dp_psi the optimal yaw gain: where the costate
   // box fixes their sign, only that side's bound applies.
-  template <class T, class S>
-  void max_abs_partials(const S& x, const T* p_lo, const T* p_hi, T* alpha) const {
+  template <class S, class PL, class PH, class A>
+  void max_abs_partials(const S& x, const PL& p_lo, const PH& p_hi, A&& alpha) const {
+    using T = value_t<S>;
     const T v = x.x(2);
     alpha[0] = std::abs(v * x.cos(3));
     alpha[1] = std::abs(v * x.sin(3));

@@ -68,30 +68,55 @@ struct WENO3Scheme {
 // Fifth-order WENO (Jiang & Peng), Osher & Fedkiw eqs. 3.28-3.35, on first differences.
 struct WENO5Scheme {
   static constexpr int kWidth = 3;
+  static constexpr double kC = 13.0 / 12.0;
+
+  // Candidate third-order approximations on three consecutive differences.
   template <class T>
-  static T weno5(T v1, T v2, T v3, T v4, T v5) {
-    const T p1 = v1 * T(1.0 / 3.0) - v2 * T(7.0 / 6.0) + v3 * T(11.0 / 6.0);
-    const T p2 = -v2 * T(1.0 / 6.0) + v3 * T(5.0 / 6.0) + v4 * T(1.0 / 3.0);
-    const T p3 = v3 * T(1.0 / 3.0) + v4 * T(5.0 / 6.0) - v5 * T(1.0 / 6.0);
-    const T c = T(13.0 / 12.0);
-    const T a = v1 - T(2) * v2 + v3, b = v1 - T(4) * v2 + T(3) * v3;
-    const T s1 = c * a * a + T(0.25) * b * b;
-    const T e = v2 - T(2) * v3 + v4, f = v2 - v4;
-    const T s2 = c * e * e + T(0.25) * f * f;
-    const T g = v3 - T(2) * v4 + v5, h = T(3) * v3 - T(4) * v4 + v5;
-    const T s3 = c * g * g + T(0.25) * h * h;
-    // Relative epsilon, floored so that (s + eps)^2 never underflows in float32.
-    const T eps = T(1e-6) * std::max({v1 * v1, v2 * v2, v3 * v3, v4 * v4, v5 * v5}) + T(1e-18);
-    const T a1 = T(0.1) / ((s1 + eps) * (s1 + eps));
-    const T a2 = T(0.6) / ((s2 + eps) * (s2 + eps));
-    const T a3 = T(0.3) / ((s3 + eps) * (s3 + eps));
+  static T poly_left(T a, T b, T c) { return a * T(1.0 / 3.0) - b * T(7.0 / 6.0) + c * T(11.0 / 6.0); }
+  template <class T>
+  static T poly_mid(T a, T b, T c) { return -a * T(1.0 / 6.0) + b * T(5.0 / 6.0) + c * T(1.0 / 3.0); }
+  template <class T>
+  static T poly_right(T a, T b, T c) { return a * T(1.0 / 3.0) + b * T(5.0 / 6.0) - c * T(1.0 / 6.0); }
+  template <class T>
+  static T sq(T x) { return x * x; }
+
+  // Combines three candidates p_k with smoothness s_k using ideal weights (0.1, 0.6, 0.3) and
+  // Osher & Fedkiw's relative epsilon. The weights c_k / (s_k + eps)^2 are normalised, so scaling
+  // s and eps together leaves them unchanged: scale into [0, 1] (keeping the products below in
+  // float range) and multiply the fractions through by their denominators (two divisions, not four).
+  template <class T>
+  static T combine(T p1, T p2, T p3, T s1, T s2, T s3, T max_sq_diff) {
+    const T eps = T(1e-6) * max_sq_diff + T(1e-20);
+    const T scale = T(1) / (s1 + s2 + s3 + eps);
+    const T r1 = sq((s1 + eps) * scale), r2 = sq((s2 + eps) * scale), r3 = sq((s3 + eps) * scale);
+    const T a1 = T(0.1) * r2 * r3, a2 = T(0.6) * r1 * r3, a3 = T(0.3) * r1 * r2;
     return (a1 * p1 + a2 * p2 + a3 * p3) / (a1 + a2 + a3);
   }
+
+  // D- reads the differences d0..d4 and D+ the mirrored d5..d1; they share two candidates and
+  // two curvature terms, computed once here.
   template <class T, class At>
   static OneSided::Pair<T> derivatives(const At& at, T inv_dx) {
-    T d[6];  // d[k] = (v[k-2] - v[k-3]) / dx, k = 0..5: the differences across the stencil
+    T d[6];  // d[k] = (v[k-2] - v[k-3]) / dx: the differences across the stencil
     for (int k = 0; k < 6; ++k) d[k] = (at(k - 2) - at(k - 3)) * inv_dx;
-    return {weno5(d[0], d[1], d[2], d[3], d[4]), weno5(d[5], d[4], d[3], d[2], d[1])};
+    const T c = T(kC);
+    const T curv_012 = sq(d[0] - T(2) * d[1] + d[2]), curv_123 = sq(d[1] - T(2) * d[2] + d[3]);
+    const T curv_234 = sq(d[2] - T(2) * d[3] + d[4]), curv_345 = sq(d[3] - T(2) * d[4] + d[5]);
+    const T shared_mid = poly_mid(d[1], d[2], d[3]);    // D-'s second candidate, D+'s third
+    const T shared_right = poly_right(d[2], d[3], d[4]);  // D-'s third candidate, D+'s second
+    const T inner_max = std::max(std::max(sq(d[1]), sq(d[2])), std::max(sq(d[3]), sq(d[4])));
+
+    const T minus = combine(poly_left(d[0], d[1], d[2]), shared_mid, shared_right,
+                            c * curv_012 + T(0.25) * sq(d[0] - T(4) * d[1] + T(3) * d[2]),
+                            c * curv_123 + T(0.25) * sq(d[1] - d[3]),
+                            c * curv_234 + T(0.25) * sq(T(3) * d[2] - T(4) * d[3] + d[4]),
+                            std::max(inner_max, sq(d[0])));
+    const T plus = combine(poly_left(d[5], d[4], d[3]), shared_right, shared_mid,
+                           c * curv_345 + T(0.25) * sq(d[5] - T(4) * d[4] + T(3) * d[3]),
+                           c * curv_234 + T(0.25) * sq(d[4] - d[2]),
+                           c * curv_123 + T(0.25) * sq(T(3) * d[3] - T(4) * d[2] + d[1]),
+                           std::max(inner_max, sq(d[5])));
+    return {minus, plus};
   }
 };
 

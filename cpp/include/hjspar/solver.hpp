@@ -27,9 +27,13 @@ struct SolverConfig {
   Dissipation dissipation = Dissipation::Global;
   double cfl = 0.75;
   AvoidMode avoid = AvoidMode::MinWithL;
-  // Convergence (when the last requested horizon is infinite): stop once max |dV| / dtau over
-  // the grid stays below this (value units per second) ...
+  // Convergence (when the last requested horizon is infinite): every `convergence_window`
+  // seconds of look-back, compare V with its value one window earlier; stop once
+  // max |dV| / dtau over the window is below the tolerance (value units per second). A window,
+  // rather than one step, lets through the tiny limit cycles that ENO stencil switching keeps
+  // up near kinks, while still catching any real drift ...
   double convergence_tolerance = 1e-3;
+  double convergence_window = 0.5;
   // ... or at this look-back time, whichever comes first.
   double max_horizon = 100.0;
 };
@@ -40,7 +44,7 @@ struct SolveReport {
   StopReason reason = StopReason::Horizon;
   double final_time = 0.0;     // look-back time reached
   int64_t steps = 0;           // time steps taken (each of rk_order sweeps)
-  double last_change_rate = 0; // max |dV| / dtau over the last step
+  double last_change_rate = 0; // max |dV| / dtau over the last step (or window, if converging)
   double time_step = 0;        // CFL-limited step used
 };
 

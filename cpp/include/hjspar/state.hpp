@@ -9,6 +9,7 @@ namespace hjspar {
 // A single state given by its coordinates (queries, simulation).
 template <class T>
 struct PointState {
+  using value_type = T;
   const T* values;
   T x(int i) const { return values[i]; }
   T cos(int i) const { return std::cos(values[i]); }
