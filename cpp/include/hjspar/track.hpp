@@ -24,6 +24,15 @@ struct TrackPoint {
   double x, y, w_right, w_left;
 };
 
+// Which edge of the track, relative to the race direction.
+enum class Side { Left, Right };
+
+// A vertex of a dense polyline along the track: the arc length s of the centreline point it
+// belongs to, and its position.
+struct PolylineVertex {
+  double s, x, y;
+};
+
 // A point expressed in the track's frame.
 struct TrackProjection {
   double s;        // arc length of the nearest centreline point, in [0, length)
@@ -50,12 +59,30 @@ class Track {
   double width_left(double s) const;
   double width_right(double s) const;
 
+  // The nearest centreline point (exact on the spline: a Newton refinement of the nearest point of
+  // a dense polyline). Far from the track, where several centreline points are almost equally
+  // near, it is one of them.
   TrackProjection project(double x, double y) const;
-  // Euclidean distance to the nearest boundary curve, positive on the drivable area.
+  // Euclidean distance to the nearest boundary curve, positive on the drivable area. Measured
+  // against dense polylines that stay within distance_tolerance() of the true boundary curves, so
+  // it is exact to that tolerance (1 mm by construction). NaN for NaN input.
   double signed_distance(double x, double y) const;
 
-  // The input rows as read (after validation), and the resampled centreline.
+  // Batched forms: xy holds n interleaved (x, y) pairs; OpenMP-parallel for large n.
+  void signed_distance(const double* xy, std::size_t n, double* out) const;
+  void project(const double* xy, std::size_t n, TrackProjection* out) const;
+
+  // The input rows as read (after validation), and where they came from.
   const std::vector<TrackPoint>& points() const;
+  const std::string& source() const;
+
+  // Closed polylines in race direction (the last vertex joins the first): the dense centreline
+  // samples, and the boundary curves that signed_distance measures against.
+  const std::vector<PolylineVertex>& centreline() const;
+  const std::vector<PolylineVertex>& boundary(Side side) const;
+  // The largest distance between those polylines and the true curves, measured at build time at
+  // the quarter points of every chord; refinement keeps it under 1 mm.
+  double distance_tolerance() const;
 
  private:
   struct Impl;
