@@ -56,6 +56,8 @@ if(HJSPAR_BUILD_PYTHON)
   pybind11_add_module(_core ${HJSPAR_BINDING_SOURCES})
   target_link_libraries(_core PRIVATE hjspar_core)
   install(TARGETS _core LIBRARY DESTINATION hjspar)
+  # The bundled circuits travel inside the package (hjspar.tracks looks there first).
+  install(DIRECTORY track_data/ DESTINATION hjspar/track_data FILES_MATCHING PATTERN "*.csv" PATTERN "*.md")
 endif()
 
 if(HJSPAR_BUILD_BENCH)

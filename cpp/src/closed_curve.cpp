@@ -21,7 +21,7 @@ constexpr std::array<double, 8> kGaussWeights = {0.1012285362903763, 0.222381034
 
 }  // namespace
 
-double CurveSample::speed() const { return std::hypot(dx, dy); }
+double CurveSample::speed() const { return std::sqrt(dx * dx + dy * dy); }
 
 double CurveSample::heading() const {
   const double h = std::atan2(dy, dx);
@@ -58,7 +58,10 @@ CurveSample ClosedCurve::piece_sample(int i, double u) const {
   return {x.value(u), y.value(u), x.slope(u), y.slope(u), x.bend(u), y.bend(u)};
 }
 
-double ClosedCurve::piece_speed(int i, double u) const { return std::hypot(px_[i].slope(u), py_[i].slope(u)); }
+double ClosedCurve::piece_speed(int i, double u) const {
+  const double dx = px_[i].slope(u), dy = py_[i].slope(u);
+  return std::sqrt(dx * dx + dy * dy);
+}
 
 double ClosedCurve::piece_arc(int i, double u) const {
   const double half = 0.5 * u;
@@ -101,7 +104,7 @@ double ClosedCurve::t_of_s(double s) const {
   // The arc length grows monotonically in u (speed > 0): Newton from the chord-proportional guess,
   // kept inside the bracket [lo, hi] so that it cannot leave the piece.
   double lo = 0, hi = h, u = h * target / piece_len;
-  const double tolerance = 1e-12 * std::max(piece_len, 1.0);
+  const double tolerance = 1e-10 * std::max(piece_len, 1.0);  // 0.1 nm on metre pieces
   for (int iter = 0; iter < 60; ++iter) {
     const double residual = piece_arc(i, u) - target;
     if (std::abs(residual) <= tolerance) break;

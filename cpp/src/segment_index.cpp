@@ -28,8 +28,20 @@ bool segments_intersect(const Vec2& p0, const Vec2& p1, const Vec2& q0, const Ve
 }  // namespace
 
 SegmentIndex::SegmentIndex(const std::vector<Vec2>& start, const std::vector<Vec2>& end, double cell_size,
-                           std::int64_t max_cells) {
+                           const std::vector<int>& loops, std::int64_t max_cells) {
   if (start.size() != end.size()) throw std::invalid_argument("SegmentIndex: as many segment ends as starts");
+  if (!loops.empty()) {
+    int first = 0;
+    for (const int size : loops) {
+      if (size < 2) throw std::invalid_argument("SegmentIndex: a closed polyline has at least 2 segments");
+      for (int k = 0; k < size; ++k) {
+        next_.push_back(first + (k + 1) % size);
+        prev_.push_back(first + (k + size - 1) % size);
+      }
+      first += size;
+    }
+    if (next_.size() != start.size()) throw std::invalid_argument("SegmentIndex: loop sizes must add up to the segments");
+  }
   if (!(cell_size > 0)) throw std::invalid_argument("SegmentIndex: cell_size must be positive");
   if (start.empty()) return;
   double xmin = start[0].x, xmax = xmin, ymin = start[0].y, ymax = ymin;
@@ -56,7 +68,26 @@ SegmentIndex::SegmentIndex(const std::vector<Vec2>& start, const std::vector<Vec
   x0_ = xmin - cell_;
   y0_ = ymin - cell_;
 
-  // Bucket each segment into the cells its bounding box covers (two passes: count, then fill).
+  build_buckets();
+  build_first_rings();
+  build_seeds();
+}
+
+void SegmentIndex::descend(double x, double y, Hit* best) const {
+  if (next_.empty()) return;
+  for (const auto* step : {&next_, &prev_}) {
+    for (int moves = 0; moves < size(); ++moves) {
+      const int id = (*step)[static_cast<std::size_t>(best->segment)];
+      double u = 0;
+      const double d2 = distance2(segments_[static_cast<std::size_t>(id)], x, y, &u);
+      if (!(d2 < best->distance2)) break;
+      *best = {id, u, d2};
+    }
+  }
+}
+
+void SegmentIndex::build_buckets() {
+  // Each segment goes into the cells its bounding box covers (two passes: count, then fill).
   const auto cell_range = [&](const Entry& e, std::int64_t* i0, std::int64_t* i1, std::int64_t* j0, std::int64_t* j1) {
     const auto to_cell = [&](double v, double origin, std::int64_t n) {
       return std::clamp(static_cast<std::int64_t>(std::floor((v - origin) / cell_)), std::int64_t{0}, n - 1);
@@ -74,15 +105,17 @@ SegmentIndex::SegmentIndex(const std::vector<Vec2>& start, const std::vector<Vec
       for (std::int64_t i = i0; i <= i1; ++i) ++cell_start_[static_cast<std::size_t>(j * nx_ + i + 1)];
   }
   for (std::size_t c = 1; c < cell_start_.size(); ++c) cell_start_[c] += cell_start_[c - 1];
-  entries_.resize(static_cast<std::size_t>(cell_start_.back()));
-  std::vector<std::int64_t> fill(cell_start_.begin(), cell_start_.end() - 1);
+  entries_.resize(cell_start_.back());
+  std::vector<std::uint32_t> fill(cell_start_.begin(), cell_start_.end() - 1);
   for (const Entry& e : segments_) {
     std::int64_t i0, i1, j0, j1;
     cell_range(e, &i0, &i1, &j0, &j1);
     for (std::int64_t j = j0; j <= j1; ++j)
-      for (std::int64_t i = i0; i <= i1; ++i) entries_[static_cast<std::size_t>(fill[j * nx_ + i]++)] = e;
+      for (std::int64_t i = i0; i <= i1; ++i) entries_[fill[static_cast<std::size_t>(j * nx_ + i)]++] = e;
   }
+}
 
+void SegmentIndex::build_first_rings() {
   // Chessboard distance transform (two raster passes): how many rings out the first segment is.
   const std::int32_t far = std::numeric_limits<std::int32_t>::max() / 2;
   first_ring_.assign(static_cast<std::size_t>(nx_ * ny_), far);
@@ -93,20 +126,56 @@ SegmentIndex::SegmentIndex(const std::vector<Vec2>& start, const std::vector<Vec
     for (std::int64_t i = 0; i < nx_; ++i) {
       std::int32_t& d = at(i, j);
       if (i > 0) d = std::min(d, at(i - 1, j) + 1);
-      if (j > 0) {
+      if (j > 0)
         for (std::int64_t k = std::max<std::int64_t>(0, i - 1); k <= std::min(nx_ - 1, i + 1); ++k)
           d = std::min(d, at(k, j - 1) + 1);
-      }
     }
   for (std::int64_t j = ny_ - 1; j >= 0; --j)
     for (std::int64_t i = nx_ - 1; i >= 0; --i) {
       std::int32_t& d = at(i, j);
       if (i + 1 < nx_) d = std::min(d, at(i + 1, j) + 1);
-      if (j + 1 < ny_) {
+      if (j + 1 < ny_)
         for (std::int64_t k = std::max<std::int64_t>(0, i - 1); k <= std::min(nx_ - 1, i + 1); ++k)
           d = std::min(d, at(k, j + 1) + 1);
-      }
     }
+}
+
+void SegmentIndex::build_seeds() {
+  // Propagate nearest-segment candidates over the grid (two raster passes, each cell offered its
+  // already visited neighbours' seeds). The result need not be exact: it only bounds the search.
+  const std::int64_t n = nx_ * ny_;
+  seed_.assign(static_cast<std::size_t>(n), -1);
+  std::vector<double> best(static_cast<std::size_t>(n), std::numeric_limits<double>::infinity());
+  const auto offer = [&](std::int64_t i, std::int64_t j, int id) {
+    const std::int64_t c = j * nx_ + i;
+    const double cx = x0_ + (static_cast<double>(i) + 0.5) * cell_, cy = y0_ + (static_cast<double>(j) + 0.5) * cell_;
+    double u = 0;
+    const double d2 = distance2(segments_[static_cast<std::size_t>(id)], cx, cy, &u);
+    if (d2 < best[c]) {
+      best[c] = d2;
+      seed_[c] = id;
+    }
+  };
+  for (std::int64_t j = 0; j < ny_; ++j)
+    for (std::int64_t i = 0; i < nx_; ++i) {
+      const std::int64_t c = j * nx_ + i;
+      for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) offer(i, j, entries_[k].id);
+    }
+  const auto pass = [&](std::int64_t step) {
+    const std::int64_t j_begin = step > 0 ? 0 : ny_ - 1, j_end = step > 0 ? ny_ : -1;
+    const std::int64_t i_begin = step > 0 ? 0 : nx_ - 1, i_end = step > 0 ? nx_ : -1;
+    for (std::int64_t j = j_begin; j != j_end; j += step)
+      for (std::int64_t i = i_begin; i != i_end; i += step) {
+        const std::int64_t neighbours[4][2] = {{i - step, j}, {i - 1, j - step}, {i, j - step}, {i + 1, j - step}};
+        for (const auto& nb : neighbours) {
+          if (nb[0] < 0 || nb[0] >= nx_ || nb[1] < 0 || nb[1] >= ny_) continue;
+          const int id = seed_[nb[1] * nx_ + nb[0]];
+          if (id >= 0) offer(i, j, id);
+        }
+      }
+  };
+  pass(1);
+  pass(-1);
 }
 
 void SegmentIndex::scan_cell(std::int64_t cx, std::int64_t cy, double x, double y, Hit* best) const {
@@ -116,18 +185,20 @@ void SegmentIndex::scan_cell(std::int64_t cx, std::int64_t cy, double x, double 
   const double gy = std::max({0.0, bottom - y, y - (bottom + cell_)});
   if (gx * gx + gy * gy >= best->distance2) return;
   const std::int64_t c = cy * nx_ + cx;
-  for (std::int64_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
-    const Entry& e = entries_[static_cast<std::size_t>(k)];
-    const double px = x - e.ax, py = y - e.ay;
-    const double u = std::clamp((px * e.dx + py * e.dy) * e.inv_length2, 0.0, 1.0);
-    const double ex = px - u * e.dx, ey = py - u * e.dy, d2 = ex * ex + ey * ey;
+  for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
+    const Entry& e = entries_[k];
+    double u = 0;
+    const double d2 = distance2(e, x, y, &u);
     if (d2 < best->distance2) *best = {e.id, u, d2};
   }
 }
 
+void SegmentIndex::scan_span(std::int64_t i0, std::int64_t i1, std::int64_t cy, double x, double y, Hit* best) const {
+  for (std::int64_t i = i0; i <= i1; ++i) scan_cell(i, cy, x, y, best);
+}
+
 SegmentIndex::Hit SegmentIndex::nearest(double x, double y) const {
-  Hit best;
-  if (segments_.empty() || std::isnan(x) || std::isnan(y)) return best;
+  if (segments_.empty() || std::isnan(x) || std::isnan(y)) return Hit{};
   // Bucket coordinates of the query, possibly outside the grid (clamped far enough to stay exact
   // in 64-bit arithmetic: beyond that distance the lower bounds below are still valid).
   const auto to_cell = [&](double v, double origin) {
@@ -135,9 +206,43 @@ SegmentIndex::Hit SegmentIndex::nearest(double x, double y) const {
   };
   const std::int64_t cx = to_cell(x, x0_), cy = to_cell(y, y0_);
   const bool inside = cx >= 0 && cx < nx_ && cy >= 0 && cy < ny_;
+  return inside ? nearest_inside(cx, cy, x, y) : nearest_outside(cx, cy, x, y);
+}
+
+SegmentIndex::Hit SegmentIndex::nearest_inside(std::int64_t cx, std::int64_t cy, double x, double y) const {
+  const std::int64_t c = cy * nx_ + cx;
+  const Entry& seed = segments_[static_cast<std::size_t>(seed_[c])];
+  Hit best{seed.id, 0, 0};
+  best.distance2 = distance2(seed, x, y, &best.u);
+  descend(x, y, &best);
+  const std::int64_t empty = first_ring_[c];  // cells fewer rings out than this hold nothing
+  const double radius = std::sqrt(best.distance2);
+  const auto clamp_cell = [](double v, std::int64_t n) {
+    return std::clamp(static_cast<std::int64_t>(std::floor(v)), std::int64_t{0}, n - 1);
+  };
+  const std::int64_t j0 = clamp_cell((y - radius - y0_) / cell_, ny_), j1 = clamp_cell((y + radius - y0_) / cell_, ny_);
+  for (std::int64_t j = j0; j <= j1; ++j) {
+    const double bottom = y0_ + static_cast<double>(j) * cell_;
+    const double gy = std::max({0.0, bottom - y, y - (bottom + cell_)});
+    const double room = best.distance2 - gy * gy;
+    if (room <= 0) continue;
+    const double half = std::sqrt(room);
+    const std::int64_t i0 = clamp_cell((x - half - x0_) / cell_, nx_), i1 = clamp_cell((x + half - x0_) / cell_, nx_);
+    if (std::abs(j - cy) < empty) {  // this row crosses the empty square: scan either side of it
+      scan_span(i0, std::min(i1, cx - empty), j, x, y, &best);
+      scan_span(std::max(i0, cx + empty), i1, j, x, y, &best);
+    } else {
+      scan_span(i0, i1, j, x, y, &best);
+    }
+  }
+  return best;
+}
+
+SegmentIndex::Hit SegmentIndex::nearest_outside(std::int64_t cx, std::int64_t cy, double x, double y) const {
+  Hit best;
   const std::int64_t outside_x = std::max({std::int64_t{0}, -cx, cx - (nx_ - 1)});
   const std::int64_t outside_y = std::max({std::int64_t{0}, -cy, cy - (ny_ - 1)});
-  const std::int64_t first = inside ? first_ring_[cy * nx_ + cx] : std::max(outside_x, outside_y);
+  const std::int64_t first = std::max(outside_x, outside_y);
   const std::int64_t last = std::max({cx, nx_ - 1 - cx, cy, ny_ - 1 - cy});
   for (std::int64_t r = first; r <= last; ++r) {
     // Every cell r rings out is at least (r - 1) cells from the query point.
@@ -148,14 +253,9 @@ SegmentIndex::Hit SegmentIndex::nearest(double x, double y) const {
     const std::int64_t i0 = std::max<std::int64_t>(cx - r, 0), i1 = std::min(cx + r, nx_ - 1);
     const std::int64_t j0 = std::max<std::int64_t>(cy - r, 0), j1 = std::min(cy + r, ny_ - 1);
     if (i0 > i1 || j0 > j1) continue;
-    if (r == 0) {
-      scan_cell(cx, cy, x, y, &best);
-      continue;
-    }
     // Top and bottom rows of the ring, then its left and right columns without the corners.
     for (const std::int64_t j : {cy - r, cy + r})
-      if (j >= 0 && j < ny_)
-        for (std::int64_t i = i0; i <= i1; ++i) scan_cell(i, j, x, y, &best);
+      if (j >= 0 && j < ny_) scan_span(i0, i1, j, x, y, &best);
     for (const std::int64_t i : {cx - r, cx + r})
       if (i >= 0 && i < nx_)
         for (std::int64_t j = std::max(j0, cy - r + 1); j <= std::min(j1, cy + r - 1); ++j) scan_cell(i, j, x, y, &best);

@@ -27,7 +27,7 @@ constexpr double kMaxStep = 1.0;
 constexpr double kTolerance = 1e-3;
 constexpr int kMaxHalvings = 20;
 // Bucket edge of the spatial indexes, in median chords.
-constexpr double kCellChords = 4.0;
+constexpr double kCellChords = 8.0;
 
 std::string format(double value, int decimals) {
   char buf[64];
@@ -260,7 +260,8 @@ void Track::Impl::build_boundaries(const std::vector<double>& breaks) {
       to.push_back({b.x, b.y});
       chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
     }
-  boundary_index = SegmentIndex(from, to, kCellChords * median(chords));
+  boundary_index = SegmentIndex(from, to, kCellChords * median(chords),
+                               {static_cast<int>(left.size()), static_cast<int>(right.size())});
 
   from.clear();
   to.clear();
@@ -271,7 +272,7 @@ void Track::Impl::build_boundaries(const std::vector<double>& breaks) {
     to.push_back({b.x, b.y});
     chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
   }
-  centre_index = SegmentIndex(from, to, kCellChords * median(chords));
+  centre_index = SegmentIndex(from, to, kCellChords * median(chords), {static_cast<int>(centre.size())});
 }
 
 void Track::Impl::check_crossings() const {

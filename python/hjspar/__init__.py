@@ -1,13 +1,15 @@
 """hjspar: Hamilton-Jacobi reachability for safe reinforcement learning in autonomous racing.
 
 The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) runs in C++ with
-OpenMP; everything above it (tracks, the racing env, agents) is built on these pieces.
+OpenMP, and so does the track geometry (``Track``, the bundled circuits in ``tracks``);
+everything above it (the racing env, agents) is built on these pieces.
 """
 
-from hjspar import dynamics
+from hjspar import dynamics, tracks
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
 from hjspar.solver import solve
+from hjspar.track import Track, TrackError
 from hjspar.value import SolveInfo, Value, load_value
 
 __version__ = "0.1.0"
@@ -16,8 +18,11 @@ __all__ = [
     "Grid",
     "SolveInfo",
     "SolverSettings",
+    "Track",
+    "TrackError",
     "Value",
     "dynamics",
     "load_value",
     "solve",
+    "tracks",
 ]
