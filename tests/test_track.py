@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +193,13 @@ def test_csv_round_trip_keeps_fingerprint(tmp_path: Path, twisty: Track) -> None
     assert Track.from_points(moved).fingerprint != twisty.fingerprint
 
 
+def test_pickles_for_worker_processes(twisty: Track) -> None:
+    copy = pickle.loads(pickle.dumps(twisty))
+    assert copy.fingerprint == twisty.fingerprint and copy.source == twisty.source
+    xy = twisty.position(np.linspace(0, twisty.length, 50)) + 1.5
+    np.testing.assert_array_equal(copy.signed_distance(xy), twisty.signed_distance(xy))
+
+
 def test_points_are_read_only_and_repr_is_useful(twisty: Track) -> None:
     with pytest.raises(ValueError):
         twisty.points[0, 0] = 1.0
@@ -206,3 +214,14 @@ def test_bundled_tracks_exist_and_load() -> None:
         assert hjspar.tracks.load(name).length > 100
     with pytest.raises(ValueError, match="unknown bundled track"):
         bundled("monza")
+
+
+def test_installed_track_data_is_preferred(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    installed = tmp_path / "site-packages" / "hjspar"
+    (installed / "track_data").mkdir(parents=True)
+    (installed / "track_data" / "thruxton.csv").write_text(bundled("thruxton").read_text())
+    monkeypatch.setattr(hjspar.tracks, "_PACKAGE", installed)
+    assert hjspar.tracks.data_dir() == installed / "track_data"
+    monkeypatch.setattr(hjspar.tracks, "_PACKAGE", tmp_path / "nowhere" / "a" / "hjspar")
+    with pytest.raises(FileNotFoundError, match="track_data folder is missing"):
+        hjspar.tracks.data_dir()

@@ -65,12 +65,22 @@ SegmentIndex::SegmentIndex(const std::vector<Vec2>& start, const std::vector<Vec
     nx_ = static_cast<std::int64_t>(span_x / cell_) + 3;
     ny_ = static_cast<std::int64_t>(span_y / cell_) + 3;
   }
+  inv_cell_ = 1 / cell_;
   x0_ = xmin - cell_;
   y0_ = ymin - cell_;
 
   build_buckets();
   build_first_rings();
   build_seeds();
+  pack_cells();
+}
+
+void SegmentIndex::pack_cells() {
+  cells_.resize(first_ring_.size());
+  for (std::size_t c = 0; c < cells_.size(); ++c) cells_[c] = {cell_start_[c], cell_start_[c + 1], first_ring_[c], seed_[c]};
+  cell_start_ = {};
+  first_ring_ = {};
+  seed_ = {};
 }
 
 void SegmentIndex::descend(double x, double y, Hit* best) const {
@@ -184,8 +194,8 @@ void SegmentIndex::scan_cell(std::int64_t cx, std::int64_t cy, double x, double 
   const double gx = std::max({0.0, left - x, x - (left + cell_)});
   const double gy = std::max({0.0, bottom - y, y - (bottom + cell_)});
   if (gx * gx + gy * gy >= best->distance2) return;
-  const std::int64_t c = cy * nx_ + cx;
-  for (std::uint32_t k = cell_start_[c]; k < cell_start_[c + 1]; ++k) {
+  const Cell& cell = cells_[static_cast<std::size_t>(cy * nx_ + cx)];
+  for (std::uint32_t k = cell.begin; k < cell.end; ++k) {
     const Entry& e = entries_[k];
     double u = 0;
     const double d2 = distance2(e, x, y, &u);
@@ -202,7 +212,7 @@ SegmentIndex::Hit SegmentIndex::nearest(double x, double y) const {
   // Bucket coordinates of the query, possibly outside the grid (clamped far enough to stay exact
   // in 64-bit arithmetic: beyond that distance the lower bounds below are still valid).
   const auto to_cell = [&](double v, double origin) {
-    return static_cast<std::int64_t>(std::floor(std::clamp((v - origin) / cell_, -1e12, 1e12)));
+    return static_cast<std::int64_t>(std::floor(std::clamp((v - origin) * inv_cell_, -1e12, 1e12)));
   };
   const std::int64_t cx = to_cell(x, x0_), cy = to_cell(y, y0_);
   const bool inside = cx >= 0 && cx < nx_ && cy >= 0 && cy < ny_;
@@ -210,24 +220,26 @@ SegmentIndex::Hit SegmentIndex::nearest(double x, double y) const {
 }
 
 SegmentIndex::Hit SegmentIndex::nearest_inside(std::int64_t cx, std::int64_t cy, double x, double y) const {
-  const std::int64_t c = cy * nx_ + cx;
-  const Entry& seed = segments_[static_cast<std::size_t>(seed_[c])];
+  const Cell& cell = cells_[static_cast<std::size_t>(cy * nx_ + cx)];
+  const Entry& seed = segments_[static_cast<std::size_t>(cell.seed)];
   Hit best{seed.id, 0, 0};
   best.distance2 = distance2(seed, x, y, &best.u);
   descend(x, y, &best);
-  const std::int64_t empty = first_ring_[c];  // cells fewer rings out than this hold nothing
+  const std::int64_t empty = cell.first_ring;  // cells fewer rings out than this hold nothing
   const double radius = std::sqrt(best.distance2);
   const auto clamp_cell = [](double v, std::int64_t n) {
     return std::clamp(static_cast<std::int64_t>(std::floor(v)), std::int64_t{0}, n - 1);
   };
-  const std::int64_t j0 = clamp_cell((y - radius - y0_) / cell_, ny_), j1 = clamp_cell((y + radius - y0_) / cell_, ny_);
+  const std::int64_t j0 = clamp_cell((y - radius - y0_) * inv_cell_, ny_);
+  const std::int64_t j1 = clamp_cell((y + radius - y0_) * inv_cell_, ny_);
   for (std::int64_t j = j0; j <= j1; ++j) {
     const double bottom = y0_ + static_cast<double>(j) * cell_;
     const double gy = std::max({0.0, bottom - y, y - (bottom + cell_)});
     const double room = best.distance2 - gy * gy;
     if (room <= 0) continue;
     const double half = std::sqrt(room);
-    const std::int64_t i0 = clamp_cell((x - half - x0_) / cell_, nx_), i1 = clamp_cell((x + half - x0_) / cell_, nx_);
+    const std::int64_t i0 = clamp_cell((x - half - x0_) * inv_cell_, nx_);
+    const std::int64_t i1 = clamp_cell((x + half - x0_) * inv_cell_, nx_);
     if (std::abs(j - cy) < empty) {  // this row crosses the empty square: scan either side of it
       scan_span(i0, std::min(i1, cx - empty), j, x, y, &best);
       scan_span(std::max(i0, cx + empty), i1, j, x, y, &best);
@@ -266,11 +278,11 @@ SegmentIndex::Hit SegmentIndex::nearest_outside(std::int64_t cx, std::int64_t cy
 std::vector<std::pair<int, int>> SegmentIndex::crossings(const std::function<bool(int, int)>& ignore,
                                                          std::size_t max_pairs) const {
   std::set<std::pair<int, int>> found;
-  for (std::int64_t c = 0; c + 1 < static_cast<std::int64_t>(cell_start_.size()) && found.size() < max_pairs; ++c) {
-    for (std::int64_t a = cell_start_[c]; a < cell_start_[c + 1]; ++a) {
-      const Entry& ea = entries_[static_cast<std::size_t>(a)];
-      for (std::int64_t b = a + 1; b < cell_start_[c + 1]; ++b) {
-        const Entry& eb = entries_[static_cast<std::size_t>(b)];
+  for (std::size_t c = 0; c < cells_.size() && found.size() < max_pairs; ++c) {
+    for (std::uint32_t a = cells_[c].begin; a < cells_[c].end; ++a) {
+      const Entry& ea = entries_[a];
+      for (std::uint32_t b = a + 1; b < cells_[c].end; ++b) {
+        const Entry& eb = entries_[b];
         const int i = std::min(ea.id, eb.id), j = std::max(ea.id, eb.id);
         if (i == j || ignore(i, j)) continue;
         const Vec2 p0{ea.ax, ea.ay}, p1{ea.ax + ea.dx, ea.ay + ea.dy};

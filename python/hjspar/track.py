@@ -181,6 +181,10 @@ class Track:
         with atomic_write(path, "w") as f:
             f.writelines(lines)
 
+    def __reduce__(self) -> tuple:
+        # Pickled as its rows (worker processes rebuild the geometry, which is deterministic).
+        return (Track.from_points, (np.array(self.points), self.source))
+
     def __repr__(self) -> str:
         widths = self.points[:, 2] + self.points[:, 3]
         direction = "clockwise" if self.clockwise else "counter-clockwise"

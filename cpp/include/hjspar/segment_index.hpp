@@ -75,13 +75,23 @@ class SegmentIndex {
   void build_first_rings();
   void build_seeds();
 
-  std::vector<Entry> segments_;           // by id
+  // Everything a query needs about its cell, in one 16-byte record (one cache line to start).
+  struct Cell {
+    std::uint32_t begin, end;  // its entries_
+    std::int32_t first_ring;   // chessboard distance (in cells) to the nearest non-empty cell
+    std::int32_t seed;         // a segment (nearly) nearest to the cell centre
+  };
+  void pack_cells();
+
+  std::vector<Entry> segments_;  // by id
+  std::vector<Entry> entries_;   // bucket contents, cell after cell
+  std::vector<Cell> cells_;      // row-major, nx_ by ny_
+  // Build-time arrays, released by pack_cells().
   std::vector<std::uint32_t> cell_start_;  // CSR offsets into entries_, one per cell plus one
-  std::vector<Entry> entries_;
-  std::vector<std::int32_t> first_ring_;  // chessboard distance (in cells) to the nearest non-empty cell
-  std::vector<std::int32_t> seed_;        // per cell: a segment (nearly) nearest to the cell centre
+  std::vector<std::int32_t> first_ring_;
+  std::vector<std::int32_t> seed_;
   std::vector<std::int32_t> next_, prev_;  // neighbours along the polylines (empty without loops)
-  double x0_ = 0, y0_ = 0, cell_ = 1;
+  double x0_ = 0, y0_ = 0, cell_ = 1, inv_cell_ = 1;
   std::int64_t nx_ = 0, ny_ = 0;
 };
 

@@ -7,8 +7,9 @@ from heading 115 deg, closes the loop and writes 0.5 m-spaced rows:
 
     python -m hjspar.tracks.thruxton -o track_data/thruxton.csv
 
-The table's heading changes add up to -355 deg, not -360: the closure correction spreads the
-missing 5 deg and the position gap over the whole lap (a curvature change of ~2e-5 1/m).
+The table's heading changes add up to -355 deg, not -360, and the uncorrected profile ends 59 m from
+its start: the closure correction spreads both over the whole lap, changing the curvature by at
+most 1.0e-4 1/m (the bend of a 9.6 km radius), so no corner changes visibly.
 """
 
 from __future__ import annotations
