@@ -81,6 +81,14 @@ def test_widths_as_the_profile_gives(track: Track) -> None:
             assert float(mid.left + mid.right) == pytest.approx(sec.width, abs=0.05)
 
 
+def test_signed_distance_is_exact_on_the_true_edges(track: Track) -> None:
+    assert track.distance_tolerance <= 1e-3
+    for edge in track.boundaries(spacing=0.37):
+        np.testing.assert_allclose(
+            track.signed_distance(edge), 0.0, atol=track.distance_tolerance + 1e-9
+        )
+
+
 def test_point_spacing(track: Track) -> None:
     gaps = np.linalg.norm(np.diff(track.points[:, :2], axis=0, append=track.points[:1, :2]), axis=1)
     np.testing.assert_allclose(gaps, 0.5, atol=0.01)

@@ -153,7 +153,8 @@ def test_boundaries_sit_at_the_widths(twisty: Track) -> None:
         np.testing.assert_allclose(
             proj.lateral, sign * (widths.left if sign > 0 else widths.right), atol=1e-6
         )
-        np.testing.assert_allclose(twisty.signed_distance(edge), 0.0, atol=2e-3)
+        atol = twisty.distance_tolerance + 1e-9
+        np.testing.assert_allclose(twisty.signed_distance(edge), 0.0, atol=atol)
 
 
 def test_batched_queries_keep_shapes_and_match_single_calls(twisty: Track) -> None:

@@ -22,9 +22,11 @@ constexpr double kMaxClosingGap = 4.0;
 // Coordinates and widths are metres in a local frame; beyond this they are garbage, not a circuit.
 constexpr double kMaxMagnitude = 1e7;
 // The dense polylines: chords at most kMaxStep long, halved (at most kMaxHalvings times) until the
-// curve's quarter points lie within kTolerance of the chord.
+// curve's quarter points lie within kRefineTolerance of the chord. The deviation reported is then
+// measured at the eighth points of every final chord too; the margin of 2 keeps it under 1 mm
+// (the quarter points alone can miss the largest deviation by a few per cent).
 constexpr double kMaxStep = 1.0;
-constexpr double kTolerance = 1e-3;
+constexpr double kRefineTolerance = 0.5e-3;
 constexpr int kMaxHalvings = 20;
 // Bucket edge of the spatial indexes, in median chords.
 constexpr double kCellChords = 8.0;
@@ -66,17 +68,16 @@ class PolylineSampler {
   template <class Curve>
   void refine(const Curve& curve, double s0, const Vec2& p0, double s1, const Vec2& p1, int depth,
               std::vector<PolylineVertex>* out) {
+    const auto off_chord = [&](double u) { return point_segment_distance(curve(s0 + u * (s1 - s0)), p0, p1); };
     const double sm = 0.5 * (s0 + s1);
     const Vec2 pm = curve(sm);
-    const double worst = std::max({point_segment_distance(curve(0.5 * (s0 + sm)), p0, p1),
-                                   point_segment_distance(pm, p0, p1),
-                                   point_segment_distance(curve(0.5 * (sm + s1)), p0, p1)});
-    if (worst > kTolerance && depth < kMaxHalvings) {
+    const double worst = std::max({off_chord(0.25), point_segment_distance(pm, p0, p1), off_chord(0.75)});
+    if (worst > kRefineTolerance && depth < kMaxHalvings) {
       refine(curve, s0, p0, sm, pm, depth + 1, out);
       refine(curve, sm, pm, s1, p1, depth + 1, out);
       return;
     }
-    deviation_ = std::max(deviation_, worst);
+    deviation_ = std::max({deviation_, worst, off_chord(0.125), off_chord(0.375), off_chord(0.625), off_chord(0.875)});
     out->push_back({s0, p0.x, p0.y});
   }
 

@@ -5,6 +5,7 @@
 // rows of a track file in race direction; "left"/"right" relative to the race direction.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <stdexcept>
@@ -40,6 +41,9 @@ struct TrackProjection {
   double heading;  // centreline heading at s
 };
 
+// Immutable once built: copies share the geometry, and every method is safe to call from many
+// threads at once. Build one with from_points or from_csv (a default-constructed Track is empty
+// and must not be queried).
 class Track {
  public:
   // Validates and builds a track; `source` names the data in error messages. `lines[i]` is the
@@ -61,11 +65,11 @@ class Track {
 
   // The nearest centreline point (exact on the spline: a Newton refinement of the nearest point of
   // a dense polyline). Far from the track, where several centreline points are almost equally
-  // near, it is one of them.
+  // near, it is one of them. NaNs for NaN input.
   TrackProjection project(double x, double y) const;
   // Euclidean distance to the nearest boundary curve, positive on the drivable area. Measured
   // against dense polylines that stay within distance_tolerance() of the true boundary curves, so
-  // it is exact to that tolerance (1 mm by construction). NaN for NaN input.
+  // it is exact to that tolerance (under 1 mm by construction). NaN for NaN input.
   double signed_distance(double x, double y) const;
 
   // Batched forms: xy holds n interleaved (x, y) pairs; OpenMP-parallel for large n.
@@ -80,8 +84,8 @@ class Track {
   // samples, and the boundary curves that signed_distance measures against.
   const std::vector<PolylineVertex>& centreline() const;
   const std::vector<PolylineVertex>& boundary(Side side) const;
-  // The largest distance between those polylines and the true curves, measured at build time at
-  // the quarter points of every chord; refinement keeps it under 1 mm.
+  // The largest distance between the boundary polylines and the true curves, measured at build
+  // time at seven points along every chord; refinement keeps it near 0.5 mm, under 1 mm.
   double distance_tolerance() const;
 
  private:
