@@ -16,9 +16,7 @@ def double_integrator_analytic(states: np.ndarray, max_accel: float = 1.0) -> np
     return np.minimum(np.minimum(1 - stop, 1 + stop), 1 - np.abs(x))
 
 
-def solve_double_integrator(
-    n: int, accuracy: str = "very_high"
-) -> tuple[hjspar.Grid, hjspar.Value]:
+def solve_double_integrator(n: int, accuracy: str = "very_high") -> tuple[hjspar.Grid, hjspar.Value]:
     grid = hjspar.Grid([-1.5, -2.0], [1.5, 2.0], [n, n])
     l = 1.0 - np.abs(grid.states()[..., 0])
     value = hjspar.solve(

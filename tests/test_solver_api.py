@@ -63,9 +63,7 @@ def test_convergence_stops_on_its_own_and_reports_it() -> None:
     assert value.info.stop_reason == "converged"
     assert value.info.last_change_rate < VERY_HIGH.convergence_tolerance
     assert 1.0 < value.info.final_time < 10.0
-    capped = hjspar.solve(
-        hjspar.SolverSettings.with_accuracy("very_high", max_horizon=0.3), DUBINS, grid, l
-    )
+    capped = hjspar.solve(hjspar.SolverSettings.with_accuracy("very_high", max_horizon=0.3), DUBINS, grid, l)
     assert capped.info.stop_reason == "max_horizon"
     assert capped.info.final_time == pytest.approx(0.3)
 
@@ -131,9 +129,7 @@ def test_interpolation_is_exact_at_nodes_and_nan_outside() -> None:
     # Linear in x, so the interpolant and gradient are exact along it; periodic in theta.
     q = np.array([[0.75, th[2]], [0.75, th[2] + 2 * np.pi], [2.5, 0.0], [-0.1, 0.0], [np.nan, 0.0]])
     out = value.interpolate(q)
-    assert out[0] == pytest.approx(2.25 + np.cos(th[2]), abs=1e-6) and out[1] == pytest.approx(
-        out[0]
-    )
+    assert out[0] == pytest.approx(2.25 + np.cos(th[2]), abs=1e-6) and out[1] == pytest.approx(out[0])
     assert np.all(np.isnan(out[2:]))
     grad = value.gradient(q[:1])[0]
     assert grad[0] == pytest.approx(3.0, abs=1e-5)

@@ -49,9 +49,7 @@ def simulate_safe_controller(
     return worst
 
 
-def test_safe_control_keeps_the_car_on_the_road(
-    road_value: hjspar.Value, rng: np.random.Generator
-) -> None:
+def test_safe_control_keeps_the_car_on_the_road(road_value: hjspar.Value, rng: np.random.Generator) -> None:
     margin = 0.5
     candidates = np.column_stack(
         [

@@ -59,9 +59,7 @@ def test_bounding_box(track: Track) -> None:
 def test_six_tight_corners_where_the_profile_has_them(track: Track) -> None:
     stretches = tight_stretches(track)
     assert len(stretches) == len(TIGHT_CORNERS)
-    for (start, end, kappa), ((lo, hi), direction, radius) in zip(
-        stretches, TIGHT_CORNERS, strict=True
-    ):
+    for (start, end, kappa), ((lo, hi), direction, radius) in zip(stretches, TIGHT_CORNERS, strict=True):
         assert lo <= start < end <= hi
         assert (kappa < 0) == (direction == "right")
         assert 1 / abs(kappa) == pytest.approx(radius, rel=0.03)
@@ -84,9 +82,7 @@ def test_widths_as_the_profile_gives(track: Track) -> None:
 def test_signed_distance_is_exact_on_the_true_edges(track: Track) -> None:
     assert track.distance_tolerance <= 1e-3
     for edge in track.boundaries(spacing=0.37):
-        np.testing.assert_allclose(
-            track.signed_distance(edge), 0.0, atol=track.distance_tolerance + 1e-9
-        )
+        np.testing.assert_allclose(track.signed_distance(edge), 0.0, atol=track.distance_tolerance + 1e-9)
 
 
 def test_point_spacing(track: Track) -> None:
@@ -109,9 +105,7 @@ def test_bundled_csv_is_what_the_generator_draws(module) -> None:
     name = module.__name__.rsplit(".", 1)[1]
     # Equal to the file's 1e-6 m rounding (another platform's libm may land a value on the other
     # side of a rounding boundary).
-    np.testing.assert_allclose(
-        module.points(), Track.from_csv(bundled(name)).points, rtol=0, atol=2e-6
-    )
+    np.testing.assert_allclose(module.points(), Track.from_csv(bundled(name)).points, rtol=0, atol=2e-6)
 
 
 def test_generator_command_line_writes_a_valid_track(tmp_path: Path, capsys) -> None:

@@ -85,9 +85,7 @@ def test_clockwise_circle_swaps_edges() -> None:
     assert track.clockwise
     # Clockwise, the left edge is the outer one.
     xy = np.array([[RADIUS + W_LEFT - 1.0, 0.0], [RADIUS - W_RIGHT + 1.0, 0.0], [0.0, 0.0]])
-    np.testing.assert_allclose(
-        track.signed_distance(xy), [1.0, 1.0, -(RADIUS - W_RIGHT)], atol=1e-3
-    )
+    np.testing.assert_allclose(track.signed_distance(xy), [1.0, 1.0, -(RADIUS - W_RIGHT)], atol=1e-3)
 
 
 def test_signed_distance_agrees_with_brute_force(twisty: Track) -> None:

@@ -17,13 +17,9 @@ from hjspar.tracks import bundled
 HEADER = "# x_m,y_m,w_tr_right_m,w_tr_left_m\n"
 
 
-def circle_lines(
-    n: int = 64, radius: float = 40.0, w_right: float = 5.0, w_left: float = 5.0
-) -> list[str]:
+def circle_lines(n: int = 64, radius: float = 40.0, w_right: float = 5.0, w_left: float = 5.0) -> list[str]:
     angle = 2 * np.pi * np.arange(n) / n
-    return [
-        f"{radius * math.cos(a)!r},{radius * math.sin(a)!r},{w_right},{w_left}\n" for a in angle
-    ]
+    return [f"{radius * math.cos(a)!r},{radius * math.sin(a)!r},{w_right},{w_left}\n" for a in angle]
 
 
 def write(tmp_path: Path, lines: list[str], name: str = "track.csv") -> Path:
@@ -44,9 +40,7 @@ def test_track_error_is_a_value_error() -> None:
 
 
 def test_a_valid_circle_loads(tmp_path: Path) -> None:
-    assert Track.from_csv(write(tmp_path, circle_lines())).length == pytest.approx(
-        2 * math.pi * 40, rel=1e-4
-    )
+    assert Track.from_csv(write(tmp_path, circle_lines())).length == pytest.approx(2 * math.pi * 40, rel=1e-4)
 
 
 def test_missing_file_and_directory(tmp_path: Path) -> None:
@@ -140,9 +134,7 @@ def test_parts_of_the_track_too_close(tmp_path: Path) -> None:
     straight = np.linspace(0, 200, 201)
     turn = np.linspace(-np.pi / 2, np.pi / 2, 31)[1:-1]
     x = np.concatenate([straight, 200 + 5 * np.cos(turn), straight[::-1], -5 * np.cos(turn)])
-    y = np.concatenate(
-        [np.zeros(201), 5 + 5 * np.sin(turn), np.full(201, 10.0), 5 - 5 * np.sin(turn)]
-    )
+    y = np.concatenate([np.zeros(201), 5 + 5 * np.sin(turn), np.full(201, 10.0), 5 - 5 * np.sin(turn)])
     lines = [f"{float(a)!r},{float(b)!r},6.0,6.0\n" for a, b in zip(x, y, strict=True)]
     message = error_of(write(tmp_path, lines))
     assert "fold" in message or "cross" in message, message

@@ -15,4 +15,5 @@ PYBIND11_MODULE(_core, m) {
   hjspar::bindings::register_dynamics(m);
   hjspar::bindings::register_solver(m);
   hjspar::bindings::register_track(m);
+  hjspar::bindings::register_track_value(m);
 }

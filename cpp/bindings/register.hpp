@@ -11,5 +11,6 @@ void register_vehicle(py::module_& m);
 void register_dynamics(py::module_& m);
 void register_solver(py::module_& m);
 void register_track(py::module_& m);
+void register_track_value(py::module_& m);
 
 }  // namespace hjspar::bindings

@@ -151,8 +151,6 @@ def dynamics_from_dict(d: dict) -> Dynamics:
     try:
         cls = _MODELS[d["model"]]
     except KeyError as err:
-        raise ValueError(
-            f"unknown dynamics model {d.get('model')!r}; known: {sorted(_MODELS)}"
-        ) from err
+        raise ValueError(f"unknown dynamics model {d.get('model')!r}; known: {sorted(_MODELS)}") from err
     params = {k: _from_jsonable(v) for k, v in d.get("params", {}).items()}
     return cls(**params)

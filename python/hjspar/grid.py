@@ -90,7 +90,4 @@ class Grid:
         return hash((self.lo, self.hi, self.shape, self.periodic_dims))
 
     def __repr__(self) -> str:
-        return (
-            f"Grid(lo={self.lo}, hi={self.hi}, shape={self.shape}, "
-            f"periodic_dims={self.periodic_dims})"
-        )
+        return f"Grid(lo={self.lo}, hi={self.hi}, shape={self.shape}, periodic_dims={self.periodic_dims})"

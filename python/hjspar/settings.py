@@ -64,8 +64,7 @@ class SolverSettings:
             raise ValueError("SolverSettings.time_integrator_order must be 1, 2 or 3")
         if self.dissipation not in ("global", "local"):
             raise ValueError(
-                "SolverSettings.dissipation: expected 'global' or 'local', "
-                f"got {self.dissipation!r}"
+                f"SolverSettings.dissipation: expected 'global' or 'local', got {self.dissipation!r}"
             )
         if not (0.0 < self.cfl <= 1.0):
             raise ValueError(f"SolverSettings.cfl must lie in (0, 1], got {self.cfl}")
@@ -78,9 +77,7 @@ class SolverSettings:
         if not (self.max_horizon > 0 and math.isfinite(self.max_horizon)):
             raise ValueError("SolverSettings.max_horizon must be positive and finite")
         if self.dtype not in ("float32", "float64"):
-            raise ValueError(
-                f"SolverSettings.dtype must be 'float32' or 'float64', got {self.dtype!r}"
-            )
+            raise ValueError(f"SolverSettings.dtype must be 'float32' or 'float64', got {self.dtype!r}")
 
     @classmethod
     def with_accuracy(cls, accuracy: Accuracy, **overrides: object) -> SolverSettings:
@@ -89,9 +86,7 @@ class SolverSettings:
         try:
             scheme, order = _PRESETS[accuracy]
         except KeyError as err:
-            raise ValueError(
-                f"unknown accuracy {accuracy!r}; choose one of {sorted(_PRESETS)}"
-            ) from err
+            raise ValueError(f"unknown accuracy {accuracy!r}; choose one of {sorted(_PRESETS)}") from err
         return cls(upwind_scheme=scheme, time_integrator_order=order, **overrides)  # type: ignore[arg-type]
 
     @property
@@ -102,9 +97,7 @@ class SolverSettings:
         cfg = core.SolverConfig()
         cfg.upwind = getattr(core.UpwindScheme, self.upwind_scheme)
         cfg.rk_order = self.time_integrator_order
-        cfg.dissipation = (
-            core.Dissipation.global_ if self.dissipation == "global" else core.Dissipation.local
-        )
+        cfg.dissipation = core.Dissipation.global_ if self.dissipation == "global" else core.Dissipation.local
         cfg.cfl = self.cfl
         cfg.avoid = getattr(core.AvoidMode, self.avoid)
         cfg.convergence_tolerance = self.convergence_tolerance

@@ -71,9 +71,7 @@ def solve(
     if not isinstance(grid, Grid):
         raise TypeError(f"solve: grid must be an hjspar.Grid, got {type(grid).__name__}")
     if not isinstance(dynamics, Dynamics):
-        raise TypeError(
-            f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}"
-        )
+        raise TypeError(f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}")
     if grid.ndim != dynamics.state_dim:
         raise ValueError(
             f"solve: the grid has {grid.ndim} axes but {type(dynamics).__name__} has "
@@ -105,13 +103,9 @@ def solve(
         )
     l_typed = np.ascontiguousarray(l, dtype=dtype)
     if not np.all(np.isfinite(l_typed)):
-        raise ValueError(
-            "solve: l has non-finite entries (NaN or inf); it must be finite on every node"
-        )
+        raise ValueError("solve: l has non-finite entries (NaN or inf); it must be finite on every node")
 
-    values, report = core.solve(
-        dynamics.core, grid._core, l_typed, horizons, settings.to_config(), progress
-    )
+    values, report = core.solve(dynamics.core, grid._core, l_typed, horizons, settings.to_config(), progress)
     info = SolveInfo.from_report(report)
     return Value(
         values=values if stacked else values[0],

@@ -89,9 +89,7 @@ class Track:
         """Builds a track from rows ``(N, 4)``: x, y, right width, left width (as in the CSV)."""
         arr = np.asarray(points, dtype=np.float64)
         if arr.ndim != 2 or arr.shape[1] != 4:
-            raise ValueError(
-                f"points: expected shape (N, 4) (x, y, w_right, w_left), got {arr.shape}"
-            )
+            raise ValueError(f"points: expected shape (N, 4) (x, y, w_right, w_left), got {arr.shape}")
         return cls(core.Track.from_points(np.ascontiguousarray(arr), source))
 
     @property

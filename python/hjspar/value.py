@@ -112,7 +112,7 @@ def load_value(path: str | os.PathLike[str]) -> Value:
     """Reads a file written by :meth:`Value.save`, checking that it is complete and consistent."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
             meta = json.loads(str(data["metadata"]))
             values = data["values"]
             times = data.get("times")

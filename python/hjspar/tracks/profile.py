@@ -121,9 +121,7 @@ def close_loop(kappa: np.ndarray, s: np.ndarray, heading0: float, max_iter: int 
     basis = np.stack([np.ones_like(s), np.cos(phase), np.sin(phase)])
     turns = round(float(np.sum(0.5 * (kappa[1:] + kappa[:-1]))) * step / (2 * math.pi))
     if turns == 0:
-        raise ValueError(
-            "close_loop: the sections do not turn round a loop (total heading change ~0)"
-        )
+        raise ValueError("close_loop: the sections do not turn round a loop (total heading change ~0)")
     coeff = np.zeros(3)
     for _ in range(max_iter):
         error = _closure_error(kappa + coeff @ basis, step, heading0, turns)
@@ -170,9 +168,7 @@ def main(
     description: str,
 ) -> None:
     """The command line of a circuit module: ``python -m hjspar.tracks.NAME -o FILE.csv``."""
-    parser = argparse.ArgumentParser(
-        prog=f"python -m hjspar.tracks.{name}", description=description
-    )
+    parser = argparse.ArgumentParser(prog=f"python -m hjspar.tracks.{name}", description=description)
     parser.add_argument("-o", "--output", type=Path, required=True, help="CSV file to write")
     parser.add_argument("--spacing", type=float, default=0.5, help="point spacing in m (0.5)")
     args = parser.parse_args(argv)

@@ -1,0 +1,230 @@
+"""Splitting a circuit into overlapping segments, each with its own 4D grid in a local frame.
+
+A segment's *core* is the stretch of track [s_begin, s_end) whose states it answers for. Its grid
+covers the core plus a short stretch upstream and, downstream, the overlap: the stopping distance
+at the grid's top speed, so that every braking manoeuvre that starts in the core stays on the
+grid (a shorter overlap makes values near the cut wrong: the test suite shows it). The local
+frame is aligned with the chord of the covered stretch; its axes are (x, y) in metres, the speed
+v and the heading relative to the frame's +x axis.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+import numpy as np
+
+from hjspar import vehicle
+from hjspar.dynamics import KinematicCar
+from hjspar.grid import Grid
+from hjspar.settings import Accuracy, SolverSettings
+from hjspar.track import Track
+
+__all__ = ["PRESETS", "SolveParams", "Segment", "plan_segments", "segment_l", "stopping_distance"]
+
+Preset = Literal["coarse", "default", "fine"]
+
+
+@dataclasses.dataclass(frozen=True)
+class SolveParams:
+    """Everything that determines a circuit solve; recorded in the output file.
+
+    The nominal model is the paper's kinematic car (Eq. 7) with hjspar's shared constants
+    (``hjspar.vehicle``): wheelbase 3 m, acceleration [-16, 6] m/s^2, full lock 0.35 rad.
+    """
+
+    preset: str = "custom"
+    cell_size: float = 1.0  # metres, x and y of the local grid
+    speed_max: float = 60.0  # m/s, the top of the grid's speed axis
+    speed_nodes: int = 16
+    heading_nodes: int = 24
+    core_length: float = 40.0  # target core length in metres (cores split the lap evenly)
+    upstream: float = 6.0  # metres of track before the core on the grid
+    overlap: float | None = None  # downstream metres after the core; None: the stopping distance
+    lateral_margin: float = 3.0  # metres of grid beyond the track's edges
+    accuracy: Accuracy = "low"
+    horizon: float | None = None  # look-back seconds; None: solve to convergence
+    convergence_tolerance: float = 0.01  # m/s of value change (see SolverSettings)
+    max_horizon: float = 30.0
+    wheelbase: float = vehicle.WHEELBASE
+    accel_bounds: tuple[float, float] = (vehicle.ACCEL_MIN, vehicle.ACCEL_MAX)
+    steer_bounds: tuple[float, float] = (-vehicle.MAX_STEER, vehicle.MAX_STEER)
+
+    def __post_init__(self) -> None:
+        positive = ("cell_size", "speed_max", "core_length", "max_horizon", "convergence_tolerance")
+        for name in positive:
+            if not (getattr(self, name) > 0 and math.isfinite(getattr(self, name))):
+                raise ValueError(f"SolveParams.{name} must be positive, got {getattr(self, name)}")
+        for name in ("upstream", "lateral_margin"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SolveParams.{name} must be >= 0, got {getattr(self, name)}")
+        if self.overlap is not None and not self.overlap >= 0:
+            raise ValueError(f"SolveParams.overlap must be >= 0, got {self.overlap}")
+        if self.speed_nodes < 2 or self.heading_nodes < 4:
+            raise ValueError("SolveParams: need at least 2 speed nodes and 4 heading nodes")
+        if self.accel_bounds[0] >= 0:
+            raise ValueError("SolveParams.accel_bounds: the car must be able to brake (lo < 0)")
+
+    @property
+    def dynamics(self) -> KinematicCar:
+        return KinematicCar(
+            wheelbase=self.wheelbase,
+            accel_bounds=tuple(self.accel_bounds),  # type: ignore[arg-type]
+            steer_bounds=tuple(self.steer_bounds),  # type: ignore[arg-type]
+            speed_bounds=(0.0, self.speed_max),
+        )
+
+    @property
+    def settings(self) -> SolverSettings:
+        return SolverSettings.with_accuracy(
+            self.accuracy,
+            convergence_tolerance=self.convergence_tolerance,
+            max_horizon=self.max_horizon,
+        )
+
+    @property
+    def downstream(self) -> float:
+        """The overlap actually used: by default the stopping distance at top speed plus a cell."""
+        if self.overlap is not None:
+            return self.overlap
+        return stopping_distance(self.speed_max, self.accel_bounds[0]) + self.cell_size
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["accel_bounds"] = list(self.accel_bounds)
+        d["steer_bounds"] = list(self.steer_bounds)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SolveParams:
+        d = dict(d)
+        d["accel_bounds"] = tuple(d["accel_bounds"])
+        d["steer_bounds"] = tuple(d["steer_bounds"])
+        return cls(**d)
+
+
+def stopping_distance(speed: float, accel_min: float) -> float:
+    """Braking distance from `speed` at the full deceleration |accel_min|."""
+    return speed * speed / (2.0 * abs(accel_min))
+
+
+# Resolutions chosen to meet the presets' time targets on a 2-core machine (see README):
+# coarse ~1 minute and default under 10 minutes for all of Thruxton.
+PRESETS: dict[str, SolveParams] = {
+    "coarse": SolveParams(
+        preset="coarse", cell_size=2.0, speed_nodes=11, heading_nodes=16, core_length=120.0
+    ),
+    "default": SolveParams(
+        preset="default", cell_size=1.0, speed_nodes=16, heading_nodes=24, core_length=120.0
+    ),
+    "fine": SolveParams(
+        preset="fine",
+        cell_size=0.5,
+        speed_nodes=31,
+        heading_nodes=36,
+        core_length=90.0,
+        accuracy="medium",
+    ),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One piece of the circuit and its local grid."""
+
+    index: int
+    s_begin: float
+    s_end: float
+    origin: tuple[float, float]  # world position of the local frame's origin
+    angle: float  # world heading of the local +x axis
+    grid: Grid  # (x, y, v, psi_rel)
+
+    def to_local(self, states: np.ndarray) -> np.ndarray:
+        """World states (N, 4) -> local (N, 4)."""
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        dx, dy = states[:, 0] - self.origin[0], states[:, 1] - self.origin[1]
+        psi = np.mod(states[:, 3] - self.angle + np.pi, 2 * np.pi) - np.pi
+        return np.column_stack([c * dx + s * dy, -s * dx + c * dy, states[:, 2], psi])
+
+    def world_xy(self, local_xy: np.ndarray) -> np.ndarray:
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        x, y = local_xy[..., 0], local_xy[..., 1]
+        return np.stack([self.origin[0] + c * x - s * y, self.origin[1] + s * x + c * y], axis=-1)
+
+    def to_dict(self) -> dict:
+        return {
+            "index": self.index,
+            "s_begin": self.s_begin,
+            "s_end": self.s_end,
+            "origin": list(self.origin),
+            "angle": self.angle,
+            "grid": self.grid.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Segment:
+        return cls(
+            d["index"],
+            d["s_begin"],
+            d["s_end"],
+            tuple(d["origin"]),
+            d["angle"],
+            Grid.from_dict(d["grid"]),
+        )
+
+
+def _edge_points(track: Track, s: np.ndarray) -> np.ndarray:
+    """Both edges of the track at arc lengths s: (2 len(s), 2)."""
+    centre = track.position(s)
+    heading = track.heading(s)
+    widths = track.widths(s)
+    normal = np.column_stack([-np.sin(heading), np.cos(heading)])
+    left = centre + normal * widths.left[:, None]
+    right = centre - normal * widths.right[:, None]
+    return np.concatenate([left, right])
+
+
+_UNIT_GRID = Grid([0, 0, 0, 0], [1, 1, 1, 1], [2, 2, 2, 4], (3,))  # a placeholder while framing
+
+
+def plan_segments(track: Track, params: SolveParams) -> list[Segment]:
+    """Cores of equal length tiling the lap, each with a grid covering its stretch of track."""
+    count = max(1, round(track.length / params.core_length))
+    core = track.length / count
+    h = params.cell_size
+    segments = []
+    for i in range(count):
+        s0, s1 = i * core, (i + 1) * core
+        reach = np.arange(s0 - params.upstream, s1 + params.downstream + 0.5, 0.5)
+        centre = track.position(reach)
+        origin = track.position(np.array([s0]))[0]
+        chord = centre[-1] - centre[0]
+        if np.hypot(*chord) > 1.0:
+            angle = math.atan2(chord[1], chord[0])
+        else:  # the stretch closes on itself: fall back to the heading at the core's start
+            angle = float(track.heading(np.array([s0]))[0])
+        frame = Segment(i, s0, s1, (float(origin[0]), float(origin[1])), angle, _UNIT_GRID)
+        edges = _edge_points(track, reach)
+        local = frame.to_local(np.column_stack([edges, np.zeros((len(edges), 2))]))[:, :2]
+        lo = np.floor((local.min(axis=0) - params.lateral_margin) / h) * h
+        hi = np.ceil((local.max(axis=0) + params.lateral_margin) / h) * h
+        shape = [int(round((hi[k] - lo[k]) / h)) + 1 for k in range(2)]
+        grid = Grid(
+            [lo[0], lo[1], 0.0, -math.pi],
+            [hi[0], hi[1], params.speed_max, math.pi],
+            [shape[0], shape[1], params.speed_nodes, params.heading_nodes],
+            periodic_dims=(3,),
+        )
+        segments.append(dataclasses.replace(frame, grid=grid))
+    return segments
+
+
+def segment_l(track: Track, segment: Segment) -> np.ndarray:
+    """l on the segment's grid: the track's signed distance at each node's (x, y), float32."""
+    gx, gy = segment.grid.coordinate_vectors[:2]
+    local_xy = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1)
+    l_xy = track.signed_distance(segment.world_xy(local_xy)).astype(np.float32)
+    shape = segment.grid.shape
+    return np.ascontiguousarray(np.broadcast_to(l_xy[:, :, None, None], shape))

@@ -1,0 +1,337 @@
+"""Solving a whole circuit segment by segment: planning, resumable execution, assembly.
+
+``solve_track`` runs every segment of a plan (``hjspar.segments``) and assembles a
+:class:`~hjspar.track_value.TrackValue`. Finished segments are kept in ``OUT.partial/`` (one
+atomically written ``.npz`` each, next to a ``plan.json``), so an interrupted solve continues
+with the segments still missing; the final file replaces ``OUT`` in one rename and the partial
+folder is removed. Segments run in this process (OpenMP over the grid), in worker processes, or
+as Ray tasks on a cluster.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import json
+import math
+import multiprocessing
+import shutil
+import sys
+import time
+import zipfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from hjspar._atomic import atomic_write
+from hjspar._native import core
+from hjspar.segments import Segment, SolveParams, plan_segments, segment_l
+from hjspar.solver import solve
+from hjspar.track import Track
+from hjspar.track_value import TrackValue
+
+__all__ = ["SolvePlan", "make_plan", "solve_track", "parse_size"]
+
+# Measured cost of one cell-step per thread on this project's 2-core reference machine (see
+# bench/), used only for the up-front estimate; the progress line reports the real rate.
+_NS_PER_CELL_STEP = {"low": 6.0, "medium": 14.0, "high": 40.0, "very_high": 50.0}
+_SWEEPS = {"low": 1, "medium": 2, "high": 3, "very_high": 3}
+
+
+@dataclasses.dataclass(frozen=True)
+class SolvePlan:
+    track: Track
+    params: SolveParams
+    segments: list[Segment]
+
+    @property
+    def cells(self) -> int:
+        return sum(s.grid.size for s in self.segments)
+
+    def time_step(self) -> float:
+        """The CFL-limited step of the segment grids (they share their spacings)."""
+        p, g = self.params, self.segments[0].grid
+        dx, dy, dv, dpsi = g.spacing
+        tan_max = math.tan(max(abs(b) for b in p.steer_bounds))
+        rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
+        rate += p.speed_max * tan_max / p.wheelbase / dpsi
+        return p.settings.cfl / rate
+
+    def estimated_seconds(self, threads: int) -> float:
+        p = self.params
+        horizon = p.horizon if p.horizon is not None else p.speed_max / abs(p.accel_bounds[0]) + 2.5
+        steps = horizon / self.time_step()
+        ns = _NS_PER_CELL_STEP[p.accuracy]
+        return self.cells * steps * ns * 1e-9 / max(1, threads)
+
+    def peak_memory_bytes(self, workers: int) -> int:
+        """Solver buffers of the largest segments in flight plus the assembled result."""
+        largest = max(s.grid.size for s in self.segments)
+        per_worker = core.scratch_bytes(self.segments[0].grid._core, 4, 1) // self.segments[0].grid.size
+        per_worker = (per_worker + 3 * 4) * largest  # scratch per cell, plus l, output, copy
+        return workers * per_worker + 4 * self.cells
+
+    def describe(self, workers: int, threads: int) -> str:
+        p = self.params
+        g = self.segments[0].grid
+        shapes = [s.grid.shape for s in self.segments]
+        lines = [
+            f"track      {self.track.source}: {self.track.length:.0f} m, "
+            f"fingerprint {self.track.fingerprint[:12]}",
+            f"preset     {p.preset}: cells {p.cell_size} m, "
+            f"speed 0-{p.speed_max:g} m/s in {p.speed_nodes} nodes, heading {p.heading_nodes} nodes, "
+            f"scheme {p.accuracy}, " + ("to convergence" if p.horizon is None else f"horizon {p.horizon} s"),
+            f"segments   {len(self.segments)} cores of {self.track.length / len(self.segments):.1f} m, "
+            f"{p.upstream:g} m upstream and {p.downstream:.1f} m downstream overlap (stopping distance)",
+            f"grids      {min(shapes)} .. {max(shapes)} (x, y, v, psi), spacing "
+            f"{tuple(round(h, 3) for h in g.spacing)}",
+            f"cells      {self.cells:,} in all ({self.cells / len(self.segments):,.0f} per segment)",
+            f"memory     about {self.peak_memory_bytes(workers) / 2**30:.2f} GiB peak "
+            f"with {workers} worker(s)",
+            f"time step  {self.time_step() * 1e3:.2f} ms (CFL {p.settings.cfl})",
+            f"estimate   about {self.estimated_seconds(threads) / 60:.1f} min on {threads} thread(s)",
+        ]
+        return "\n".join(lines)
+
+
+def make_plan(track: Track, params: SolveParams) -> SolvePlan:
+    return SolvePlan(track, params, plan_segments(track, params))
+
+
+def parse_size(text: str) -> int:
+    """'8G', '512M', '2.5GiB', '1000000' -> bytes."""
+    units = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
+    t = text.strip().upper().removesuffix("IB").removesuffix("B")
+    number, unit = (t[:-1], t[-1]) if t and t[-1] in units else (t, "")
+    try:
+        value = float(number) * units[unit]
+    except ValueError as err:
+        raise ValueError(f"--max-memory: cannot read {text!r}; expected e.g. 8G, 512M") from err
+    if not value > 0:
+        raise ValueError(f"--max-memory must be positive, got {text!r}")
+    return int(value)
+
+
+# --- running one segment (also in worker processes and Ray tasks: plain data in and out) ----
+
+
+def _solve_segment(
+    track_points: np.ndarray,
+    source: str,
+    params: dict,
+    segment: dict,
+    threads: int,
+    progress: Callable[[float, float], bool] | None = None,
+) -> tuple[np.ndarray, dict]:
+    if threads > 0:
+        core.set_threads(threads)
+    track = Track.from_points(track_points, source=source)
+    p = SolveParams.from_dict(params)
+    seg = Segment.from_dict(segment)
+    start = time.perf_counter()
+    value = solve(
+        p.settings,
+        p.dynamics,
+        seg.grid,
+        segment_l(track, seg),
+        horizon=p.horizon,
+        progress=progress,
+    )
+    info = dataclasses.asdict(value.info) | {"seconds": time.perf_counter() - start}
+    return value.values, info
+
+
+class _Progress:
+    """One status line per segment on a terminal (a line per finished segment otherwise)."""
+
+    def __init__(self, total: int, estimate: float, stream: TextIO | None) -> None:
+        self.total, self.estimate, self.stream = total, estimate, stream
+        self.done = 0
+        self.start = time.perf_counter()
+        self.tty = bool(stream and stream.isatty())
+
+    def _eta(self) -> str:
+        elapsed = time.perf_counter() - self.start
+        remaining = (
+            self.estimate - elapsed if self.done == 0 else elapsed / self.done * (self.total - self.done)
+        )
+        return time.strftime("%M:%S", time.gmtime(max(0.0, remaining)))
+
+    def step(self, index: int, tau: float, rate: float) -> None:
+        if self.stream and self.tty:
+            bar = "#" * (20 * self.done // self.total)
+            self.stream.write(
+                f"\rsegment {index + 1:4d} [{bar:<20}] {self.done}/{self.total}  tau {tau:5.2f} s  "
+                f"max|dV/dt| {rate:8.4f}  ETA {self._eta()} "
+            )
+            self.stream.flush()
+
+    def finished(self, index: int, info: dict, resumed: bool = False) -> None:
+        self.done += 1
+        if self.stream:
+            what = (
+                "kept from an earlier run"
+                if resumed
+                else (f"{info['stop_reason']} at tau {info['final_time']:.2f} s in {info['seconds']:.1f} s")
+            )
+            prefix = "\r" if self.tty else ""
+            self.stream.write(
+                f"{prefix}segment {index + 1:4d}/{self.total}: {what}; {self.done}/{self.total} done, "
+                f"ETA {self._eta()}\n"
+            )
+            self.stream.flush()
+
+
+# --- resumable storage -------------------------------------------------------------------
+
+
+class _PartialDir:
+    def __init__(self, out: Path, plan: SolvePlan) -> None:
+        self.path = out.with_name(out.name + ".partial")
+        self.plan = plan
+        self.description = {
+            "track_fingerprint": plan.track.fingerprint,
+            "params": plan.params.to_dict(),
+            "segments": [s.to_dict() for s in plan.segments],
+        }
+
+    def open(self, fresh: bool) -> None:
+        plan_file = self.path / "plan.json"
+        if fresh and self.path.exists():
+            shutil.rmtree(self.path)
+        if plan_file.exists():
+            stored = json.loads(plan_file.read_text())
+            if stored != json.loads(json.dumps(self.description)):
+                raise ValueError(
+                    f"{self.path}: holds a partial solve of a different track or different settings; "
+                    "rerun with --fresh to discard it, or choose another output path"
+                )
+        else:
+            self.path.mkdir(parents=True, exist_ok=True)
+            with atomic_write(plan_file, "w") as f:
+                json.dump(self.description, f, indent=1)
+
+    def file(self, index: int) -> Path:
+        return self.path / f"segment_{index:04d}.npz"
+
+    def load(self, seg: Segment) -> tuple[np.ndarray, dict] | None:
+        """A finished segment's values, or None if missing or damaged (then it is redone)."""
+        try:
+            with open(self.file(seg.index), "rb") as f, np.load(f, allow_pickle=False) as data:
+                values, info = data["values"], json.loads(str(data["info"]))
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, json.JSONDecodeError):
+            return None
+        return (values, info) if values.shape == seg.grid.shape and values.dtype == np.float32 else None
+
+    def store(self, index: int, values: np.ndarray, info: dict) -> None:
+        with atomic_write(self.file(index)) as f:
+            np.savez(f, values=values, info=np.array(json.dumps(info)))
+
+    def remove(self) -> None:
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+# --- the driver ---------------------------------------------------------------------------
+
+
+def solve_track(
+    plan: SolvePlan,
+    out: str | Path,
+    workers: int = 1,
+    ray_address: str | None = None,
+    fresh: bool = False,
+    max_memory: int | None = None,
+    stream: TextIO | None = sys.stderr,
+) -> TrackValue:
+    """Solves every segment of `plan` (resuming a partial run) and writes the value to `out`."""
+    out = Path(out)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    if max_memory is not None and plan.peak_memory_bytes(workers) > max_memory:
+        raise ValueError(
+            f"the plan needs about {plan.peak_memory_bytes(workers) / 2**30:.2f} GiB, over --max-memory "
+            f"{max_memory / 2**30:.2f} GiB: use a coarser preset or fewer workers"
+        )
+    partial = _PartialDir(out, plan)
+    partial.open(fresh)
+    threads = max(1, core.max_threads() // workers) if ray_address is None else 0
+    report = _Progress(len(plan.segments), plan.estimated_seconds(core.max_threads()), stream)
+
+    results: dict[int, tuple[np.ndarray, dict]] = {}
+    todo = []
+    for seg in plan.segments:
+        kept = partial.load(seg)
+        if kept is None:
+            todo.append(seg)
+        else:
+            results[seg.index] = kept
+            report.finished(seg.index, kept[1], resumed=True)
+
+    def finished(index: int, values: np.ndarray, info: dict) -> None:
+        partial.store(index, values, info)
+        results[index] = (values, info)
+        report.finished(index, info)
+
+    args = (np.ascontiguousarray(plan.track.points), plan.track.source, plan.params.to_dict())
+    if ray_address is not None:
+        _run_on_ray(ray_address, todo, args, finished)
+    elif workers == 1:
+        for seg in todo:
+
+            def step(tau: float, rate: float, index: int = seg.index) -> bool:
+                report.step(index, tau, rate)
+                return True
+
+            values, info = _solve_segment(*args, seg.to_dict(), 0, step)
+            finished(seg.index, values, info)
+    else:
+        _run_in_processes(workers, threads, todo, args, finished)
+
+    value = TrackValue(
+        plan.track,
+        plan.params,
+        plan.segments,
+        [results[s.index][0] for s in plan.segments],
+        [results[s.index][1] for s in plan.segments],
+    )
+    value.save(out)
+    partial.remove()
+    return value
+
+
+def _run_in_processes(
+    workers: int,
+    threads: int,
+    todo: Iterable[Segment],
+    args: tuple,
+    finished: Callable[[int, np.ndarray, dict], None],
+) -> None:
+    # spawn, not fork: libgomp's thread pool does not survive a fork.
+    context = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {pool.submit(_solve_segment, *args, seg.to_dict(), threads): seg.index for seg in todo}
+        for future in concurrent.futures.as_completed(futures):
+            values, info = future.result()
+            finished(futures[future], values, info)
+
+
+def _run_on_ray(
+    address: str,
+    todo: list[Segment],
+    args: tuple,
+    finished: Callable[[int, np.ndarray, dict], None],
+) -> None:
+    try:
+        import ray
+    except ImportError as err:
+        raise RuntimeError("--ray-address needs Ray: pip install 'hjspar[ray]'") from err
+    ray.init(address=address, ignore_reinit_error=True)
+    task: Any = ray.remote(_solve_segment)
+    pending = {task.remote(*args, seg.to_dict(), 0): seg.index for seg in todo}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            values, info = ray.get(ref)
+            finished(pending.pop(ref), values, info)

@@ -1,0 +1,174 @@
+"""Whole-circuit safety values: the file format and the runtime lookup.
+
+A track value file (``.hjv``, a NumPy ``.npz``) holds, for every segment, its 4D value array
+(``segment_0000``, ...), plus ``track_points`` (the validated track rows, so the file stands
+alone) and a JSON ``metadata`` string: format and version, the solve parameters (dynamics and
+solver settings included), the track's fingerprint, and each segment's core, frame and grid.
+It is written atomically and checked on load: a truncated or partial file is never read as a
+valid value.
+
+Lookup is in C++ (``cpp/include/hjspar/track_value.hpp``): for world states (x, y, v, psi) it
+finds the segment whose core holds the state's projection onto the centreline and interpolates
+multilinearly in that segment's frame. States off every grid, or above the grids' top speed, are
+unsafe: their value is ``min(l(x, y), -1)`` (never NaN, never safe) and their control is
+"brake, wheels straight".
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from hjspar import vehicle
+from hjspar._atomic import atomic_write
+from hjspar._native import core
+from hjspar.segments import Segment, SolveParams
+from hjspar.track import Track
+
+__all__ = [
+    "TrackValue",
+    "load_track_value",
+    "TRACK_VALUE_FORMAT",
+    "TRACK_VALUE_VERSION",
+    "OFF_GRID_VALUE",
+]
+
+TRACK_VALUE_FORMAT = "hjspar.track_value"
+TRACK_VALUE_VERSION = 1
+OFF_GRID_VALUE = -1.0
+
+
+def _segment_key(index: int) -> str:
+    return f"segment_{index:04d}"
+
+
+class TrackValue:
+    """The safety value over a whole circuit, queried at world states ``(N, 4)``: x, y, v, psi."""
+
+    def __init__(
+        self,
+        track: Track,
+        params: SolveParams,
+        segments: list[Segment],
+        values: list[np.ndarray],
+        solve_info: list[dict] | None = None,
+    ) -> None:
+        if len(segments) != len(values):
+            raise ValueError("TrackValue: one value array per segment is needed")
+        for seg, v in zip(segments, values, strict=True):
+            if v.shape != seg.grid.shape:
+                raise ValueError(
+                    f"TrackValue: segment {seg.index} values have shape {v.shape}, grid {seg.grid.shape}"
+                )
+        self.track, self.params, self.segments = track, params, segments
+        self.values = [np.ascontiguousarray(v, dtype=np.float32) for v in values]
+        self.solve_info = solve_info or [{} for _ in segments]
+        accel_min, accel_max = params.accel_bounds
+        self._core = core.TrackValue(
+            track._native,
+            [
+                (s.grid._core, s.origin[0], s.origin[1], s.angle, s.s_begin, s.s_end, v)
+                for s, v in zip(segments, self.values, strict=True)
+            ],
+            accel_min,
+            accel_max,
+            params.steer_bounds[1],
+        )
+
+    @staticmethod
+    def _states(states: np.ndarray) -> np.ndarray:
+        s = np.ascontiguousarray(np.atleast_2d(np.asarray(states, dtype=np.float64)))
+        if s.ndim != 2 or s.shape[1] != 4:
+            raise ValueError(f"states: expected shape (N, 4) (x, y, v, psi), got {np.shape(states)}")
+        return s
+
+    def interpolate(self, states: np.ndarray) -> np.ndarray:
+        """V at world states; negative (unsafe) off every grid."""
+        return self._core.value(self._states(states))
+
+    def gradient(self, states: np.ndarray) -> np.ndarray:
+        """dV/d(x, y, v, psi) in the world frame, (N, 4); zeros off every grid."""
+        return self._core.query(self._states(states))[1]
+
+    def optimal_control(self, states: np.ndarray) -> np.ndarray:
+        """The safe control of Eq. 7 as the simulator's normalised [steer, accel] in [-1, 1]."""
+        return self._core.query(self._states(states))[2]
+
+    def query(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(value, gradient, normalised control) in one pass."""
+        return self._core.query(self._states(states))
+
+    def segment_at(self, s: float) -> int:
+        return int(self._core.segment_at(float(s)))
+
+    @property
+    def cells(self) -> int:
+        return sum(seg.grid.size for seg in self.segments)
+
+    def metadata(self) -> dict:
+        return {
+            "format": TRACK_VALUE_FORMAT,
+            "version": TRACK_VALUE_VERSION,
+            "params": self.params.to_dict(),
+            "dynamics": self.params.dynamics.to_dict(),
+            "settings": self.params.settings.to_dict(),
+            "track": {
+                "source": self.track.source,
+                "fingerprint": self.track.fingerprint,
+                "length": self.track.length,
+            },
+            "segments": [s.to_dict() for s in self.segments],
+            "solve_info": self.solve_info,
+            "off_grid_value": OFF_GRID_VALUE,
+            "control_units": {
+                "steer": vehicle.MAX_STEER,
+                "accel": [vehicle.ACCEL_MIN, vehicle.ACCEL_MAX],
+            },
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        path = Path(path)
+        arrays = {_segment_key(s.index): v for s, v in zip(self.segments, self.values, strict=True)}
+        arrays["track_points"] = self.track.points
+        arrays["metadata"] = np.array(json.dumps(self.metadata()))
+        with atomic_write(path) as f:
+            np.savez(f, **arrays)
+        return path
+
+    def __repr__(self) -> str:
+        return (
+            f"TrackValue({self.track.source!r}, {len(self.segments)} segments, {self.cells:,} cells, "
+            f"preset {self.params.preset!r})"
+        )
+
+
+def load_track_value(path: str | os.PathLike[str]) -> TrackValue:
+    """Reads a file written by :meth:`TrackValue.save` (``hjspar-solve``'s output), verifying it."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
+            meta = json.loads(str(data["metadata"]))
+            if meta.get("format") != TRACK_VALUE_FORMAT:
+                raise ValueError(f"format is {meta.get('format')!r}, expected {TRACK_VALUE_FORMAT!r}")
+            if meta.get("version") != TRACK_VALUE_VERSION:
+                raise ValueError(f"format version {meta.get('version')} is not supported")
+            segments = [Segment.from_dict(d) for d in meta["segments"]]
+            values = [data[_segment_key(s.index)] for s in segments]
+            points = data["track_points"]
+    except (
+        OSError,
+        KeyError,
+        ValueError,
+        zipfile.BadZipFile,
+        json.JSONDecodeError,
+        EOFError,
+    ) as err:
+        raise ValueError(f"{path}: not a complete hjspar track value file ({err})") from err
+    track = Track.from_points(points, source=meta["track"]["source"])
+    if track.fingerprint != meta["track"]["fingerprint"]:
+        raise ValueError(f"{path}: the stored track does not match its recorded fingerprint")
+    return TrackValue(track, SolveParams.from_dict(meta["params"]), segments, values, meta.get("solve_info"))

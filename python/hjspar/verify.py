@@ -1,0 +1,118 @@
+"""Closed-loop checks of a circuit value on the nominal model it was computed for.
+
+With the nominal kinematic car itself as the plant, the HJ safety controller applied whenever
+V < margin must keep any policy on the track: the check the issue asks for, and a consistency
+test of solver, segment stitching and lookup together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from hjspar import vehicle
+from hjspar.track_value import TrackValue
+
+__all__ = ["ShieldedLaps", "shielded_nominal_laps", "random_states_above"]
+
+
+@dataclasses.dataclass(frozen=True)
+class ShieldedLaps:
+    runs: int
+    left_track: int  # runs in which the car's centre left the drivable area
+    completed: int  # runs that covered a full lap of centreline progress
+    interventions: float  # fraction of steps on which the safety controller acted
+    worst_l: float  # the smallest signed distance to the edge seen in any run
+
+    @property
+    def stayed_on_track(self) -> float:
+        return 1.0 - self.left_track / self.runs
+
+
+def random_states_above(value: TrackValue, margin: float, count: int, rng: np.random.Generator) -> np.ndarray:
+    """`count` world states on the track with V >= margin: random place, lateral offset, speed
+    and heading (within 45 degrees of the track's direction)."""
+    track, params = value.track, value.params
+    chosen: list[np.ndarray] = []
+    while sum(len(c) for c in chosen) < count:
+        n = 4 * count
+        s = rng.uniform(0, track.length, n)
+        w = track.widths(s)
+        lateral = rng.uniform(-w.right, w.left)
+        heading = track.heading(s)
+        normal = np.column_stack([-np.sin(heading), np.cos(heading)])
+        xy = track.position(s) + normal * lateral[:, None]
+        states = np.column_stack(
+            [
+                xy,
+                rng.uniform(0, 0.7 * params.speed_max, n),
+                heading + rng.uniform(-np.pi / 4, np.pi / 4, n),
+            ]
+        )
+        chosen.append(states[value.interpolate(states) >= margin])
+    return np.concatenate(chosen)[:count]
+
+
+def shielded_nominal_laps(
+    value: TrackValue,
+    margin: float,
+    runs: int = 200,
+    seed: int = 0,
+    max_steps: int = 20_000,
+    substeps: int = 5,
+) -> ShieldedLaps:
+    """Drives `runs` nominal cars from random states with V >= margin, each for one lap of
+    progress (or `max_steps` control periods), with a random policy (L2R's exploration range:
+    steer in [-1, 1], accel in [-0.125, 1]) overridden by the optimal safe control whenever
+    V < margin."""
+    rng = np.random.default_rng(seed)
+    track, dyn = value.track, value.params.dynamics
+    dt = vehicle.CONTROL_PERIOD / substeps
+    states = random_states_above(value, margin, runs, rng)
+    start_s = track.project(states[:, :2]).s
+    progress = np.zeros(runs)
+    last_s = start_s.copy()
+    alive = np.ones(runs, dtype=bool)
+    done = np.zeros(runs, dtype=bool)
+    left = np.zeros(runs, dtype=bool)
+    worst = np.inf
+    shield_steps = total_steps = 0
+    for _ in range(max_steps):
+        active = alive & ~done
+        if not active.any():
+            break
+        s_now = states[active]
+        v_now, _, safe_u = value.query(s_now)
+        u = np.column_stack([rng.uniform(-1, 1, len(s_now)), rng.uniform(-0.125, 1, len(s_now))])
+        unsafe = v_now < margin
+        u[unsafe] = safe_u[unsafe]
+        shield_steps += int(unsafe.sum())
+        total_steps += len(s_now)
+        controls = vehicle.scale_action(u)[:, ::-1]  # [steer rad, accel] -> the model's [a, delta]
+        for _ in range(substeps):  # RK4 with the control held over the period
+            k1 = dyn.f(s_now, controls)
+            k2 = dyn.f(s_now + 0.5 * dt * k1, controls)
+            k3 = dyn.f(s_now + 0.5 * dt * k2, controls)
+            k4 = dyn.f(s_now + dt * k3, controls)
+            s_now = s_now + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s_now[:, 2] = np.clip(s_now[:, 2], 0.0, value.params.speed_max)
+            l_now = track.signed_distance(s_now[:, :2])
+            worst = min(worst, float(l_now.min()))
+            idx = np.flatnonzero(active)
+            left[idx[l_now < 0]] = True
+        states[active] = s_now
+        s_proj = track.project(s_now[:, :2]).s
+        idx = np.flatnonzero(active)
+        ds = np.mod(s_proj - last_s[idx] + track.length / 2, track.length) - track.length / 2
+        progress[idx] += ds
+        last_s[idx] = s_proj
+        done |= progress >= track.length
+        alive &= ~left
+    return ShieldedLaps(
+        runs=runs,
+        left_track=int(left.sum()),
+        completed=int(done.sum()),
+        interventions=shield_steps / max(1, total_steps),
+        worst_l=worst,
+    )
