@@ -227,3 +227,13 @@ def test_cli_plans_refuses_oversized_plans_and_reports_bad_tracks(
     assert solve_cli.main([str(bad)]) == 2
     message = capsys.readouterr().err
     assert "bad.csv" in message and "line" in message
+
+
+def test_plot_draws_value_slices(oval_value: hjspar.TrackValue, tmp_path: Path) -> None:
+    from hjspar.cli import plot
+
+    path = oval_value.save(tmp_path / "v.hjv")
+    out = tmp_path / "slices.png"
+    assert plot.main([str(path), "-o", str(out), "--speed", "10", "--headings", "0,45", "--window", "30"]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.main([str(path), "-o", str(out), "--headings", ""]) == 2

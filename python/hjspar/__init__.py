@@ -1,7 +1,8 @@
 """hjspar: Hamilton-Jacobi reachability for safe reinforcement learning in autonomous racing.
 
 The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) runs in C++ with
-OpenMP, and so does the track geometry (``Track``, the bundled circuits in ``tracks``);
+OpenMP, and so do the track geometry (``Track``, the bundled circuits in ``tracks``) and the
+whole-circuit value lookup (``TrackValue``, from ``hjspar-solve``);
 everything above it (the racing env, agents) is built on these pieces.
 """
 
@@ -10,6 +11,7 @@ from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
 from hjspar.solver import solve
 from hjspar.track import Track, TrackError
+from hjspar.track_value import TrackValue, load_track_value
 from hjspar.value import SolveInfo, Value, load_value
 
 __version__ = "0.1.0"
@@ -20,8 +22,10 @@ __all__ = [
     "SolverSettings",
     "Track",
     "TrackError",
+    "TrackValue",
     "Value",
     "dynamics",
+    "load_track_value",
     "load_value",
     "solve",
     "tracks",
