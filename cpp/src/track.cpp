@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <initializer_list>
 #include <limits>
 
 #include "hjspar/closed_curve.hpp"
@@ -143,8 +144,9 @@ struct Track::Impl {
   void check_spacing() const;
   void build_centreline(std::vector<double>* breaks);
   void check_folds() const;
-  void build_boundaries(const std::vector<double>& breaks);
+  void build_edges(const std::vector<double>& breaks);
   void check_crossings() const;
+  void build_indexes();
 };
 
 void Track::Impl::check_rows() const {
@@ -244,37 +246,36 @@ void Track::Impl::check_folds() const {
   }
 }
 
-void Track::Impl::build_boundaries(const std::vector<double>& breaks) {
+void Track::Impl::build_edges(const std::vector<double>& breaks) {
   PolylineSampler sampler;
   left = sampler.sample([this](double s) { return edge(Side::Left, s); }, breaks, curve.length());
   right = sampler.sample([this](double s) { return edge(Side::Right, s); }, breaks, curve.length());
   tolerance = sampler.deviation();
   left_normals = vertex_normals(left);
   right_normals = vertex_normals(right);
-
-  std::vector<Vec2> from, to;
-  std::vector<double> chords;
-  for (const auto* poly : {&left, &right})
-    for (std::size_t k = 0; k < poly->size(); ++k) {
-      const PolylineVertex &a = (*poly)[k], &b = (*poly)[(k + 1) % poly->size()];
-      from.push_back({a.x, a.y});
-      to.push_back({b.x, b.y});
-      chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
-    }
-  boundary_index = SegmentIndex(from, to, kCellChords * median(chords),
-                               {static_cast<int>(left.size()), static_cast<int>(right.size())});
-
-  from.clear();
-  to.clear();
-  chords.clear();
-  for (std::size_t k = 0; k < centre.size(); ++k) {
-    const PolylineVertex &a = centre[k], &b = centre[(k + 1) % centre.size()];
-    from.push_back({a.x, a.y});
-    to.push_back({b.x, b.y});
-    chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
-  }
-  centre_index = SegmentIndex(from, to, kCellChords * median(chords), {static_cast<int>(centre.size())});
 }
+
+namespace {
+
+// The chords of closed polylines, one after another, and their median length.
+struct Chords {
+  std::vector<Vec2> from, to;
+  double median_length = 0;
+
+  explicit Chords(std::initializer_list<const std::vector<PolylineVertex>*> polylines) {
+    std::vector<double> lengths;
+    for (const auto* poly : polylines)
+      for (std::size_t k = 0; k < poly->size(); ++k) {
+        const PolylineVertex &a = (*poly)[k], &b = (*poly)[(k + 1) % poly->size()];
+        from.push_back({a.x, a.y});
+        to.push_back({b.x, b.y});
+        lengths.push_back(std::hypot(b.x - a.x, b.y - a.y));
+      }
+    median_length = median(lengths);
+  }
+};
+
+}  // namespace
 
 void Track::Impl::check_crossings() const {
   const int n_left = static_cast<int>(left.size()), n_right = static_cast<int>(right.size());
@@ -284,7 +285,8 @@ void Track::Impl::check_crossings() const {
     const int m = i < n_left ? n_left : n_right;
     return j - i == 1 || j - i == m - 1;
   };
-  const auto pairs = boundary_index.crossings(neighbours, 1);
+  const Chords chords{&left, &right};
+  const auto pairs = segment_crossings(chords.from, chords.to, kCellChords * chords.median_length, neighbours, 1);
   if (pairs.empty()) return;
   const auto [i, j] = pairs.front();
   const auto vertex = [&](int id) -> const PolylineVertex& { return id < n_left ? left[id] : right[id - n_left]; };
@@ -301,6 +303,15 @@ void Track::Impl::check_crossings() const {
                    (apart < 4 * wide ? "a corner tighter than the track is wide" : "two parts of the track overlap"));
 }
 
+void Track::Impl::build_indexes() {
+  const Chords edges{&left, &right};
+  boundary_index = SegmentIndex(edges.from, edges.to, kCellChords * edges.median_length,
+                                {static_cast<int>(left.size()), static_cast<int>(right.size())});
+  const Chords middle{&centre};
+  centre_index = SegmentIndex(middle.from, middle.to, kCellChords * middle.median_length,
+                              {static_cast<int>(centre.size())});
+}
+
 Track Track::from_points(const std::vector<TrackPoint>& points, const std::string& source,
                          const std::vector<int>& lines) {
   if (!lines.empty() && lines.size() != points.size())
@@ -314,8 +325,9 @@ Track Track::from_points(const std::vector<TrackPoint>& points, const std::strin
   std::vector<double> breaks;
   impl->build_centreline(&breaks);
   impl->check_folds();
-  impl->build_boundaries(breaks);
+  impl->build_edges(breaks);
   impl->check_crossings();
+  impl->build_indexes();
   Track track;
   track.impl_ = std::move(impl);
   return track;
