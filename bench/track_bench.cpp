@@ -2,7 +2,7 @@
 // points spread over the track and a margin around it (as a segment grid's (x, y) plane sees
 // them), in random order (every query a cache miss) and in track order (as a simulator or a grid
 // sweep asks). Times are this process's CPU time, so other load on a shared machine does not
-// inflate them; the wall-clock figure is printed alongside.
+// inflate them; the wall-clock figure is printed alongside. Last, a segment grid's (x, y) plane.
 //
 //   build/dev/track_bench [track.csv] [queries]   (default: track_data/thruxton.csv, 2,000,000)
 #include <algorithm>
@@ -104,6 +104,16 @@ int main(int argc, char** argv) {
                   sd.wall_ns, pr.cpu_ns, pr.wall_ns);
     }
   }
+  // A segment grid's (x, y) plane: 400 x 400 nodes over 100 m x 100 m round Campbell (s = 700 m),
+  // most of them off the track, visited in raster order.
+  double cx = 0, cy = 0;
+  track.position(700.0, &cx, &cy);
+  const int side = 400;
+  const Cost plane = ns_per_query(static_cast<std::size_t>(side) * side, [&] {
+    for (int i = 0; i < side; ++i)
+      for (int j = 0; j < side; ++j) checksum += track.signed_distance(cx - 50 + 0.25 * i, cy - 50 + 0.25 * j);
+  });
+  std::printf("%-28s %-7s %12.1f (%8.1f)\n", "400 x 400 plane at Campbell", "raster", plane.cpu_ns, plane.wall_ns);
   std::printf("(checksum %.6g)\n", checksum);
   return 0;
 }

@@ -170,6 +170,11 @@ def test_batched_queries_keep_shapes_and_match_single_calls(twisty: Track) -> No
     assert np.ndim(twisty.curvature(3.0)) == 0
 
 
+def test_constructor_points_to_the_factories() -> None:
+    with pytest.raises(TypeError, match="Track.from_csv"):
+        Track("track_data/oval.csv")  # type: ignore[arg-type]
+
+
 def test_bad_query_input_is_rejected(twisty: Track) -> None:
     with pytest.raises(ValueError, match=r"shape \(\.\.\., 2\)"):
         twisty.signed_distance(np.zeros((4, 3)))

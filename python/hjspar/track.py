@@ -76,6 +76,11 @@ class Track:
     """
 
     def __init__(self, native: core.Track) -> None:
+        if not isinstance(native, core.Track):
+            raise TypeError(
+                "Track: build one with Track.from_csv(path) or Track.from_points(rows), "
+                f"not Track({type(native).__name__})"
+            )
         self._native = native
 
     @classmethod
