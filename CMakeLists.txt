@@ -9,7 +9,12 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(HJSPAR_NATIVE_ARCH "Optimise for the building machine's CPU (-march=native); turn off for portable wheels" ON)
-option(HJSPAR_BUILD_PYTHON "Build the pybind11 extension hjspar._core" ${SKBUILD})
+# scikit-build-core defines SKBUILD=2, which option() would store as OFF: test it with if().
+if(SKBUILD)
+  option(HJSPAR_BUILD_PYTHON "Build the pybind11 extension hjspar._core" ON)
+else()
+  option(HJSPAR_BUILD_PYTHON "Build the pybind11 extension hjspar._core" OFF)
+endif()
 option(HJSPAR_BUILD_BENCH "Build the C++ benchmark binaries in bench/" ON)
 
 find_package(Python 3.10 COMPONENTS Interpreter Development.Module)
