@@ -49,6 +49,17 @@ def test_a_valid_circle_loads(tmp_path: Path) -> None:
     )
 
 
+def test_csv_variants_read_the_same(tmp_path: Path) -> None:
+    lines = circle_lines()
+    plain = Track.from_csv(write(tmp_path, lines, "plain.csv"))
+    variant = tmp_path / "variant.csv"
+    body = "".join(f" {line.rstrip()} \r\n" for line in lines[:30])
+    signed = ["+" + line if not line.startswith("-") else line for line in lines[30:]]
+    body += "\n# a comment between rows\n\n" + "".join(signed)
+    variant.write_bytes(b"\xef\xbb\xbf" + (HEADER + body).encode())
+    assert Track.from_csv(variant).fingerprint == plain.fingerprint
+
+
 def test_missing_file_and_directory(tmp_path: Path) -> None:
     missing = tmp_path / "nope.csv"
     assert re.search(rf"{re.escape(str(missing))}: cannot open .*No such file", error_of(missing))
@@ -71,6 +82,7 @@ def test_too_few_points(tmp_path: Path) -> None:
         ("1.0,2.0,3.0,nan\n", r":4: field 4 \(w_tr_left_m\) is not finite: 'nan'"),
         ("-inf,2.0,3.0,4.0\n", r":4: field 1 \(x_m\) is not finite"),
         ("1e999,2.0,3.0,4.0\n", r":4: field 1 \(x_m\) is out of range"),
+        ("+-1.0,2.0,3.0,4.0\n", r":4: field 1 \(x_m\) is not a number: '\+-1.0'"),
         ("1.0,2.0,3.0,4.0\x00\n", r":4: field 4 \(w_tr_left_m\) is not a number: '4.0\\x00'"),
     ],
 )

@@ -44,7 +44,10 @@ std::string quoted(std::string_view s) {
 double parse_field(std::string_view field, int column, const std::string& where, bool first_row) {
   const std::string_view text = trim(field);
   std::string_view digits = text;
-  if (!digits.empty() && digits.front() == '+') digits.remove_prefix(1);  // from_chars rejects a leading '+'
+  if (!digits.empty() && digits.front() == '+') {  // from_chars rejects a leading '+'; allow one
+    digits.remove_prefix(1);
+    if (!digits.empty() && (digits.front() == '-' || digits.front() == '+')) digits = "?";  // "+-1" is no number
+  }
   double value = 0;
   const auto [end, error] = std::from_chars(digits.data(), digits.data() + digits.size(), value);
   const std::string name = std::string("field ") + std::to_string(column + 1) + " (" + kColumns[column] + ")";

@@ -1,6 +1,13 @@
 // Race tracks: a smooth closed centreline with left/right widths, its boundary curves, the
 // projection of points onto it, and the exact signed distance to the track's edges.
 //
+// Construction: a periodic C2 cubic spline through the rows (chord-length knots; the cyclic system
+// solved with Eigen), re-parameterised by arc length exactly (Gauss-Legendre arc lengths, Newton
+// inversion); widths interpolated along s by a periodic monotone cubic (never overshooting);
+// both edges, c(s) +- w(s) n(s), sampled adaptively into polylines within 1 mm of the true curves;
+// uniform bucket grids over those polylines answer nearest-segment queries exactly. The rows are
+// validated first, with errors naming the file and line (see TrackError).
+//
 // Conventions (shared/L2R_TASK.md): SI units; heading counter-clockwise from +x in (-pi, pi];
 // rows of a track file in race direction; "left"/"right" relative to the race direction.
 #pragma once
