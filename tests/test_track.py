@@ -132,6 +132,24 @@ def test_projection_round_trip(twisty: Track) -> None:
     assert np.all(twisty.signed_distance(xy) > 0)
 
 
+def test_projection_finds_the_nearest_centreline_point(twisty: Track) -> None:
+    """Against a brute-force search over centreline samples 2 cm apart: never farther than the
+    best sample, and at the same place along the track."""
+    rng = np.random.default_rng(5)
+    samples_s = np.arange(0, twisty.length, 0.02)
+    samples = twisty.position(samples_s)
+    xy = twisty.position(rng.uniform(0, twisty.length, 400)) + rng.normal(0, 6, (400, 2))
+    proj = twisty.project(xy)
+    found = np.linalg.norm(twisty.position(proj.s) - xy, axis=1)
+    np.testing.assert_allclose(found, np.abs(proj.lateral), atol=1e-9)
+    for k in range(len(xy)):
+        gaps = np.linalg.norm(samples - xy[k], axis=1)
+        best = int(np.argmin(gaps))
+        assert found[k] <= gaps[best] + 1e-9
+        ds = abs(proj.s[k] - samples_s[best])
+        assert min(ds, twisty.length - ds) < 0.05 or found[k] > gaps[best] - 1e-6
+
+
 def test_widths_interpolate_without_overshoot() -> None:
     rows = circle_rows(120)
     rows[::10, 3] = 9.0  # spikes in the left width

@@ -357,29 +357,49 @@ TrackProjection Track::project(double x, double y) const {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const SegmentIndex::Hit hit = m.centre_index.nearest(x, y);
   if (hit.segment < 0) return {nan, nan, nan};
-  // Start from the nearest polyline point and refine with Newton on d/dt |r(t) - p|^2 / 2 = 0,
-  // keeping an iterate only while it gets nearer.
-  const std::size_t k = static_cast<std::size_t>(hit.segment), k1 = (k + 1) % m.centre.size();
-  const double t0 = m.centre_t[k], t1 = k1 == 0 ? m.curve.knots().period() : m.centre_t[k1];
-  double t = t0 + hit.u * (t1 - t0), accepted = t, best = std::numeric_limits<double>::infinity();
-  CurveSample c{};
-  for (int iter = 0; iter < 6; ++iter) {
-    const CurveSample next = m.curve.at_t(t);
-    const double ex = next.x - x, ey = next.y - y, d2 = ex * ex + ey * ey;
-    if (d2 > best) break;
-    best = d2;
-    c = next;
-    accepted = t;
-    const double v2 = c.dx * c.dx + c.dy * c.dy;
-    const double slope = c.dx * ex + c.dy * ey, bend = v2 + c.ddx * ex + c.ddy * ey;
-    if (bend <= 0.25 * v2) break;  // near the centre of curvature: Newton is unreliable there
-    const double step = std::clamp(slope / bend, -(t1 - t0), t1 - t0);
-    if (std::abs(step) <= 1e-12 * (t1 - t0)) break;
-    t -= step;
+  // The foot of the perpendicular is a root of g(t) = r'(t) . (r(t) - p), the derivative of half the
+  // squared distance, near the nearest polyline point. Newton from there, kept inside the bracket
+  // of the polyline's neighbouring chords; bisection takes over where Newton would leave it (near
+  // the centre of curvature, where g is flat). The nearest point evaluated is the answer.
+  const std::size_t n = m.centre.size(), k = static_cast<std::size_t>(hit.segment);
+  const double period = m.curve.knots().period();
+  const auto gap = [&](std::size_t a) {  // parameter step from vertex a to the next one
+    const double d = m.centre_t[(a + 1) % n] - m.centre_t[a];
+    return d > 0 ? d : d + period;
+  };
+  const double t0 = m.centre_t[k];
+  double lo = t0 - gap((k + n - 1) % n), hi = t0 + gap(k) + gap((k + 1) % n);
+  double t = t0 + hit.u * gap(k), best_t = t, best_d2 = std::numeric_limits<double>::infinity();
+  CurveSample best{};
+  bool bracket_checked = false;
+  const auto slope_at = [&](double at) {
+    const CurveSample c = m.curve.at_t(at);
+    return c.dx * (c.x - x) + c.dy * (c.y - y);
+  };
+  for (int iter = 0; iter < 60; ++iter) {
+    const CurveSample c = m.curve.at_t(t);
+    const double ex = c.x - x, ey = c.y - y, d2 = ex * ex + ey * ey;
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_t = t;
+      best = c;
+    }
+    const double v2 = c.dx * c.dx + c.dy * c.dy, g = c.dx * ex + c.dy * ey;
+    if (g * g <= 1e-20 * v2 || hi - lo <= 1e-13 * period) break;  // within 1e-10 m along the tangent
+    (g < 0 ? lo : hi) = t;
+    const double bend = v2 + c.ddx * ex + c.ddy * ey;
+    double next = bend > 0 ? t - g / bend : nan;
+    if (!(next > lo && next < hi)) {
+      if (!bracket_checked) {  // bisection needs g < 0 at lo and g > 0 at hi
+        bracket_checked = true;
+        if (!(slope_at(lo) < 0 && slope_at(hi) > 0)) break;
+      }
+      next = 0.5 * (lo + hi);
+    }
+    t = next;
   }
-  const double v = c.speed();
-  const double lateral = (c.dx * (y - c.y) - c.dy * (x - c.x)) / v;
-  return {m.curve.s_of_t(accepted), lateral, c.heading()};
+  const double cross = best.dx * (y - best.y) - best.dy * (x - best.x);
+  return {m.curve.s_of_t(best_t), std::copysign(std::sqrt(best_d2), cross), best.heading()};
 }
 
 double Track::signed_distance(double x, double y) const {
