@@ -1,7 +1,7 @@
 """hjspar: Hamilton-Jacobi reachability for safe reinforcement learning in autonomous racing.
 
 The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) runs in C++ with
-OpenMP, and so does the track geometry (``Track``, the bundled circuits in ``tracks``);
+OpenMP, as does the track geometry (``Track``; the bundled circuits are in ``tracks``);
 everything above it (the racing env, agents) is built on these pieces.
 """
 
