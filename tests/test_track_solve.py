@@ -226,7 +226,7 @@ def test_cli_plans_refuses_oversized_plans_and_reports_bad_tracks(
     bad.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n0,0,5,5\n1,0,five,5\n")
     assert solve_cli.main([str(bad)]) == 2
     message = capsys.readouterr().err
-    assert "bad.csv" in message and "line" in message
+    assert "bad.csv:3" in message and "not a number" in message
 
 
 def test_plot_draws_value_slices(oval_value: hjspar.TrackValue, tmp_path: Path) -> None:

@@ -116,3 +116,31 @@ def shielded_nominal_laps(
         interventions=shield_steps / max(1, total_steps),
         worst_l=worst,
     )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hjspar.verify VALUE.hjv --margin 2``: the shielded nominal-car check."""
+    import argparse
+
+    from hjspar.track_value import load_track_value
+
+    p = argparse.ArgumentParser(prog="python -m hjspar.verify", description=main.__doc__)
+    p.add_argument("value", help="a circuit value file written by hjspar-solve")
+    p.add_argument("--margin", type=float, default=2.0, help="safety margin eps, metres")
+    p.add_argument("--runs", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=20_000, help="control periods (0.1 s) per run")
+    args = p.parse_args(argv)
+    result = shielded_nominal_laps(
+        load_track_value(args.value), args.margin, args.runs, args.seed, args.max_steps
+    )
+    print(
+        f"{result.runs} runs at margin {args.margin} m: stayed on track {100 * result.stayed_on_track:.1f}% "
+        f"({result.left_track} left), full laps {result.completed}, shield active on "
+        f"{100 * result.interventions:.1f}% of steps, closest approach to an edge {result.worst_l:.2f} m"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
