@@ -14,4 +14,5 @@ PYBIND11_MODULE(_core, m) {
   hjspar::bindings::register_vehicle(m);
   hjspar::bindings::register_dynamics(m);
   hjspar::bindings::register_solver(m);
+  hjspar::bindings::register_sim(m);
 }

@@ -10,5 +10,6 @@ void register_grid(py::module_& m);
 void register_vehicle(py::module_& m);
 void register_dynamics(py::module_& m);
 void register_solver(py::module_& m);
+void register_sim(py::module_& m);
 
 }  // namespace hjspar::bindings
