@@ -240,6 +240,7 @@ void bind_race(py::module_& m) {
       .def_readonly("progress_indices", &StepResult::progress_indices)
       .def_readonly("s", &StepResult::s)
       .def_readonly("lateral", &StepResult::lateral)
+      .def_readonly("track_heading", &StepResult::track_heading)
       .def_readonly("laps_completed", &StepResult::laps_completed)
       .def_readonly("steps", &StepResult::steps);
 

@@ -114,11 +114,12 @@ class Model {
 
     const double w = smoothstep(p_.blend_speed_lo, p_.blend_speed_hi, vx);
     ds[kVx] = w * dvx_dyn + (1 - w) * dvx_kin;
+    if (s[kVx] <= 0 && ds[kVx] < 0) ds[kVx] = 0;  // at rest, brakes and drag hold; they never push back
     ds[kVy] = w * dvy_dyn + (1 - w) * dvy_kin;
     ds[kR] = w * dr_dyn + (1 - w) * dr_kin;
     const double c = std::cos(s[kPsi]), sn = std::sin(s[kPsi]);
-    ds[kX] = s[kVx] * c - vy * sn;
-    ds[kY] = s[kVx] * sn + vy * c;
+    ds[kX] = vx * c - vy * sn;
+    ds[kY] = vx * sn + vy * c;
     ds[kPsi] = r;
     if (out) {
       out->front_x = fx_front;

@@ -141,6 +141,7 @@ void Race::measure(StepResult& r) const {
   const TrackProjection p = track_.project(st.x, st.y);
   r.s = p.s;
   r.lateral = p.lateral;
+  r.track_heading = p.heading;
 }
 
 StepResult Race::step(double steer, double accel) {

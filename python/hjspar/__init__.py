@@ -4,7 +4,7 @@ The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) run
 OpenMP; everything above it (tracks, the racing env, agents) is built on these pieces.
 """
 
-from hjspar import dynamics
+from hjspar import dynamics, envs, metrics  # envs registers the hjspar/ Gymnasium ids
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
 from hjspar.solver import solve
@@ -18,6 +18,8 @@ __all__ = [
     "SolverSettings",
     "Value",
     "dynamics",
+    "envs",
     "load_value",
+    "metrics",
     "solve",
 ]

@@ -64,6 +64,7 @@ struct StepResult {
   double progress_m = 0;     // centreline distance covered since the spawn (m, signed)
   int progress_indices = 0;  // centreline indices advanced this step
   double s = 0, lateral = 0; // the car centre in the track frame
+  double track_heading = 0;  // centreline heading at s
   int laps_completed = 0;
   int steps = 0;             // steps taken in this episode
 };
