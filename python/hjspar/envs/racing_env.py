@@ -16,6 +16,9 @@ from hjspar.envs._tracks import TrackLike, resolve_track, shared_scene
 
 L2R_STATE_SIZE = 30
 ACCELERATION_SLICE = slice(6, 9)  # acceleration incl. gravity in the L2R state
+# Finite bounds far beyond anything the car reaches (m/s; m, N m, ... in the state).
+SPEED_BOUND = 1e3
+STATE_BOUND = 1e6
 
 __all__ = ["L2R_STATE_SIZE", "RacingEnv", "action_space", "observation_space"]
 
@@ -29,8 +32,8 @@ def observation_space(height: int, width: int, segmentation: bool = False) -> sp
     """The camera frame, the speed and L2R's 30-value state (RacingEnv's docstring)."""
     observation: dict[str, spaces.Space[Any]] = {
         "image": spaces.Box(0, 255, shape=(height, width, 3), dtype=np.uint8),
-        "speed": spaces.Box(0.0, np.inf, shape=(1,), dtype=np.float32),
-        "state": spaces.Box(-np.inf, np.inf, shape=(L2R_STATE_SIZE,), dtype=np.float32),
+        "speed": spaces.Box(0.0, SPEED_BOUND, shape=(1,), dtype=np.float32),
+        "state": spaces.Box(-STATE_BOUND, STATE_BOUND, shape=(L2R_STATE_SIZE,), dtype=np.float32),
     }
     if segmentation:
         observation["segmentation"] = spaces.Box(0, 7, shape=(height, width), dtype=np.uint8)
@@ -56,8 +59,8 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ``Dict`` with
     - ``image``: ``Box(0, 255, (camera_height, camera_width, 3), uint8)``, the front camera
       (2.1 m ahead of the car's reference point, 0.7 m high, 90 deg field of view);
-    - ``speed``: ``Box(0, inf, (1,), float32)``, |v| in m/s;
-    - ``state``: ``Box(-inf, inf, (30,), float32)``, L2R's vehicle state: steering, gear, track
+    - ``speed``: ``Box(0, 1e3, (1,), float32)``, |v| in m/s;
+    - ``state``: ``Box(-1e6, 1e6, (30,), float32)``, L2R's vehicle state: steering, gear, track
       id, velocity (3), acceleration incl. gravity (3), angular velocity (3), yaw, pitch, roll,
       position (3), wheel speeds (4), wheel braking (4), wheel torques (4)
       (``cpp/include/hjspar/car.hpp`` documents each entry);
