@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import threading
 from pathlib import Path
 from typing import Any
@@ -11,10 +10,8 @@ import numpy as np
 
 from hjspar._native import core
 
-TrackLike = Any  # a bundled track name, a CSV path, hjspar._core.Track or an object with `.core`
+TrackLike = Any  # a bundled track name, a CSV path, an hjspar.Track or an hjspar._core.Track
 
-_REPO_TRACKS = Path(__file__).resolve().parents[3] / "track_data"
-_PACKAGE_TRACKS = Path(__file__).resolve().parents[1] / "track_data"
 _scene_cache: dict[tuple[Any, ...], Any] = {}
 _scene_lock = threading.Lock()
 
@@ -23,9 +20,10 @@ def resolve_track(track: TrackLike) -> Any:
     """The C++ ``Track`` for a bundled name ("thruxton"), a CSV path, or a track object."""
     if isinstance(track, core.Track):
         return track
-    inner = getattr(track, "core", None)
-    if isinstance(inner, core.Track):
-        return inner
+    from hjspar.track import Track  # the Python facade over core.Track
+
+    if isinstance(track, Track):
+        return track._native  # the facade has no public accessor for its C++ track yet
     if isinstance(track, (str, Path)):
         path = Path(track)
         if path.suffix == ".csv" or path.exists():
@@ -39,17 +37,13 @@ def resolve_track(track: TrackLike) -> Any:
 
 
 def _bundled(name: str) -> Any:
-    try:
-        tracks = importlib.import_module("hjspar.tracks")
-    except ImportError:
-        tracks = None
-    if tracks is not None and hasattr(tracks, "bundled"):
-        return resolve_track(tracks.bundled(name))
-    for folder in (_PACKAGE_TRACKS, _REPO_TRACKS):
-        candidate = folder / f"{name}.csv"
-        if candidate.is_file():
-            return core.Track.from_csv(str(candidate))
-    raise ValueError(f"track: {name!r} is neither a bundled track nor a CSV file")
+    from hjspar import tracks
+
+    if name not in tracks.NAMES:
+        raise ValueError(
+            f"track: {name!r} is neither a CSV file nor a bundled track ({', '.join(tracks.NAMES)})"
+        )
+    return core.Track.from_csv(str(tracks.bundled(name)))
 
 
 def shared_scene(track: Any, options: Any) -> Any:
