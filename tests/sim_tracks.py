@@ -15,11 +15,15 @@ def oval_points(spacing: float = 1.0) -> np.ndarray:
     """A counter-clockwise oval (x, y, w_right, w_left): straights along y = -R and y = +R."""
     rows: list[tuple[float, float]] = []
     rows += [(x, -RADIUS) for x in np.arange(0.0, STRAIGHT, spacing)]
-    rows += [(STRAIGHT + RADIUS * np.cos(a), RADIUS * np.sin(a))
-             for a in np.arange(-np.pi / 2, np.pi / 2, spacing / RADIUS)]
+    rows += [
+        (STRAIGHT + RADIUS * np.cos(a), RADIUS * np.sin(a))
+        for a in np.arange(-np.pi / 2, np.pi / 2, spacing / RADIUS)
+    ]
     rows += [(x, RADIUS) for x in np.arange(STRAIGHT, 0.0, -spacing)]
-    rows += [(RADIUS * np.cos(a), RADIUS * np.sin(a))
-             for a in np.arange(np.pi / 2, 3 * np.pi / 2, spacing / RADIUS)]
+    rows += [
+        (RADIUS * np.cos(a), RADIUS * np.sin(a))
+        for a in np.arange(np.pi / 2, 3 * np.pi / 2, spacing / RADIUS)
+    ]
     xy = np.array(rows)
     widths = np.full((len(xy), 2), HALF_WIDTH)
     return np.hstack([xy, widths])

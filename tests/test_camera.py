@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_tracks import HALF_WIDTH, RADIUS, oval_points
 
 from hjspar._native import core
+from sim_tracks import HALF_WIDTH, RADIUS, oval_points
 
 sim = core.sim
 ASPHALT, EDGE_LINE, CURB_RED, CURB_WHITE, GRASS, WALL, START_LINE, SKY = range(8)
@@ -61,7 +61,9 @@ def test_centred_car_sees_symmetric_edges(camera: object, scene: object) -> None
     assert abs((95.5 - left) - (right - 95.5)) <= 2
 
 
-def test_lateral_offset_moves_the_near_edge_toward_the_middle(camera: object, scene: object) -> None:
+def test_lateral_offset_moves_the_near_edge_toward_the_middle(
+    camera: object, scene: object
+) -> None:
     _, centred = view(camera, scene)
     _, shifted = view(camera, scene, lateral=3.0)  # 3 m towards the left edge
     left_c, right_c = edge_columns(centred, 76)

@@ -149,9 +149,16 @@ def test_l2r_state_layout() -> None:
 
 @pytest.mark.parametrize(
     ("action", "message"),
-    [((math.nan, 0.0), "steer"), ((0.0, math.inf), "accel"), ((1.5, 0.0), "steer"), ((0.0, -1.01), "accel")],
+    [
+        ((math.nan, 0.0), "steer"),
+        ((0.0, math.inf), "accel"),
+        ((1.5, 0.0), "steer"),
+        ((0.0, -1.01), "accel"),
+    ],
 )
-def test_bad_actions_raise_value_error_and_leave_the_car_alone(action: tuple[float, float], message: str) -> None:
+def test_bad_actions_raise_value_error_and_leave_the_car_alone(
+    action: tuple[float, float], message: str
+) -> None:
     car = sim.Car()
     car.reset(0.0, 0.0, 0.0, 5.0)
     with pytest.raises(ValueError, match=message):

@@ -9,13 +9,13 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from sim_tracks import HALF_WIDTH, RADIUS, STRAIGHT, write_oval_csv
 
 import hjspar
 from hjspar import vehicle
 from hjspar.agents import PurePursuitDriver
 from hjspar.envs import RacingEnv, RacingVectorEnv
 from hjspar.metrics import EpisodeRecorder
+from sim_tracks import HALF_WIDTH, RADIUS, STRAIGHT, write_oval_csv
 
 INFO_KEYS = {"lx", "cost", "corners_off", "violation", "progress_m", "lap_times", "state"}
 
@@ -63,7 +63,7 @@ def test_spaces_and_info(oval_csv: str) -> None:
     assert obs["segmentation"].shape == (72, 96)
     assert env.observation_space.contains(obs)
     obs, _, _, _, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
-    assert INFO_KEYS <= set(info)
+    assert set(info) >= INFO_KEYS
     x, y, v, psi = info["state"]
     assert v == pytest.approx(float(obs["speed"][0]), rel=1e-6)
     assert (x, y) == pytest.approx((float(obs["state"][15]), float(obs["state"][16])), rel=1e-6)
@@ -88,7 +88,12 @@ def test_step_determinism_for_a_seed(oval_csv: str) -> None:
 
 @pytest.mark.parametrize(
     ("action", "match"),
-    [([math.nan, 0.0], "steer"), ([0.0, 1.5], "accel"), ([-2.0, 0.0], "steer"), ([0.0, 0.0, 0.0], "shape")],
+    [
+        ([math.nan, 0.0], "steer"),
+        ([0.0, 1.5], "accel"),
+        ([-2.0, 0.0], "steer"),
+        ([0.0, 0.0, 0.0], "shape"),
+    ],
 )
 def test_bad_actions_raise_clear_errors(oval_csv: str, action: list[float], match: str) -> None:
     env = make(oval_csv)
@@ -213,7 +218,9 @@ def test_random_actions_never_break_the_env(oval_csv: str) -> None:
 
 
 def test_vector_env_steps_cars_independently_with_next_step_autoreset(oval_csv: str) -> None:
-    envs = gymnasium.make_vec("hjspar/Racing-v0", num_envs=3, track=oval_csv, mode="eval", max_steps=5)
+    envs = gymnasium.make_vec(
+        "hjspar/Racing-v0", num_envs=3, track=oval_csv, mode="eval", max_steps=5
+    )
     assert isinstance(envs, RacingVectorEnv)
     obs, infos = envs.reset(seed=0)
     assert obs["image"].shape == (3, 144, 192, 3)
@@ -244,7 +251,9 @@ def test_vector_env_steps_cars_independently_with_next_step_autoreset(oval_csv: 
 def test_off_track_car_reports_negative_lx(oval_csv: str) -> None:
     env = RacingEnv(track=oval_csv, mode="eval")
     env.reset(seed=0, options={"s": 50.0})
-    assert env.race.footprint[0][1] == pytest.approx(-RADIUS + vehicle.FOOTPRINT_WIDTH / 2, abs=1e-6)
+    assert env.race.footprint[0][1] == pytest.approx(
+        -RADIUS + vehicle.FOOTPRINT_WIDTH / 2, abs=1e-6
+    )
     _, info = env.reset(seed=0, options={"s": 50.0})
     assert info["lx"] == pytest.approx(HALF_WIDTH, abs=1e-3)
 

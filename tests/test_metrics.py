@@ -83,8 +83,14 @@ def test_circle_efficiency_is_the_ratio_of_curvatures() -> None:
     centreline = circle(50.0, 628)
     inner = circle(25.0, 400)
     same = circle(50.0, 400, phase=0.3)
-    kwargs = {"dt": DT, "corners_off": np.zeros(400), "accelerations": np.tile([0.0, 0.0, G], (400, 1)),
-              "distance_covered_m": 50.0, "lap_length_m": 2 * np.pi * 50.0, "centreline": centreline}
+    kwargs = {
+        "dt": DT,
+        "corners_off": np.zeros(400),
+        "accelerations": np.tile([0.0, 0.0, G], (400, 1)),
+        "distance_covered_m": 50.0,
+        "lap_length_m": 2 * np.pi * 50.0,
+        "centreline": centreline,
+    }
     # Central differences give 1/R two samples in from the ends (np.gradient is one-sided there).
     assert metrics.episode_metrics(same, **kwargs)["TrE"] == pytest.approx(1.0, rel=0.05)
     assert metrics.episode_metrics(inner, **kwargs)["TrE"] == pytest.approx(0.5, rel=0.05)
@@ -126,8 +132,14 @@ def test_per_km_rates() -> None:
 
 def test_bad_inputs_name_the_argument() -> None:
     run = straight_run()
-    base = {"dt": DT, "corners_off": np.zeros(100), "accelerations": run["accelerations"],
-            "distance_covered_m": 1.0, "lap_length_m": 100.0, "centreline": square_loop()}
+    base = {
+        "dt": DT,
+        "corners_off": np.zeros(100),
+        "accelerations": run["accelerations"],
+        "distance_covered_m": 1.0,
+        "lap_length_m": 100.0,
+        "centreline": square_loop(),
+    }
     with pytest.raises(ValueError, match="corners_off"):
         metrics.episode_metrics(run["positions"], **{**base, "corners_off": np.zeros(3)})
     with pytest.raises(ValueError, match="corners_off"):
@@ -144,8 +156,14 @@ def test_recorder_collects_what_the_metrics_need() -> None:
     rec = metrics.EpisodeRecorder()
     rec.start({"state": np.array([0.0, 0.0, 0.0, 0.0]), "dt": DT, "laps_required": 1})
     for i in range(1, 11):
-        rec.add({"state": np.array([i * 1.0, 0.0, 10.0, 0.0]), "corners_off": 0,
-                 "acceleration": np.array([0.0, 0.0, G]), "progress_m": i * 1.0})
+        rec.add(
+            {
+                "state": np.array([i * 1.0, 0.0, 10.0, 0.0]),
+                "corners_off": 0,
+                "acceleration": np.array([0.0, 0.0, G]),
+                "progress_m": i * 1.0,
+            }
+        )
     m = rec.metrics(square_loop(), 1600.0)
     assert len(rec) == 10
     assert m["AATS"] == pytest.approx(36.0)

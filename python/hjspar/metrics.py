@@ -1,9 +1,9 @@
-"""Learn-to-Race episode metrics, exactly as shared/L2R_TASK.md defines them, and SPAR's safety rates.
+"""Learn-to-Race episode metrics as shared/L2R_TASK.md defines them, and SPAR's safety rates.
 
 ``episode_metrics`` takes an episode's per-step samples (one per environment step, after the
 step) and returns:
 
-- **ECP**, episode completion %: ``100 * distance covered along the centreline / (laps * lap length)``.
+- **ECP**, episode completion %: ``100 * centreline distance covered / (laps * lap length)``.
 - **ED**, episode duration: ``T = N * dt`` seconds of simulated time.
 - **AATS**, average adjusted track speed: path length of the positions / T * 3.6 (km/h). As in
   L2R's code, no adjustment is applied despite the name.
@@ -13,7 +13,8 @@ step) and returns:
 - **TrE**, trajectory efficiency: RMS curvature of the whole centreline / RMS curvature of the
   driven path, both by central differences
   ``k = (x' y'' - y' x'') / (x'^2 + y'^2 + 1e-6)^1.5`` (``numpy.gradient`` over sample index).
-- **MS**, movement smoothness: log dimensionless jerk of ``a = |acceleration incl. gravity| - 9.81``:
+- **MS**, movement smoothness: log dimensionless jerk of
+  ``a = |acceleration incl. gravity| - 9.81``:
   ``ln(D / a_max^2 * sum((diff(a) / dt)^2) * dt)`` with ``D = N dt``.
 
 ``EpisodeRecorder`` collects those samples from the env's ``info`` dicts.
@@ -69,12 +70,14 @@ def _rms(values: np.ndarray) -> float:
 
 
 def trajectory_efficiency(centreline: np.ndarray, positions: np.ndarray) -> float:
-    """TrE: RMS curvature of the centreline over RMS curvature of the driven path (nan if straight)."""
+    """TrE: RMS centreline curvature over RMS curvature of the driven path (nan if straight)."""
     driven = _rms(path_curvature(positions))
     return _rms(path_curvature(centreline)) / driven if driven > 0 else math.nan
 
 
-def centreline_displacement(centreline: np.ndarray, positions: np.ndarray, chunk: int = 2048) -> np.ndarray:
+def centreline_displacement(
+    centreline: np.ndarray, positions: np.ndarray, chunk: int = 2048
+) -> np.ndarray:
     """Per-sample perpendicular distance to the centreline segment at the nearest centreline point.
 
     The centreline is a closed loop of points in race direction; the segment at point i runs to
@@ -93,7 +96,9 @@ def centreline_displacement(centreline: np.ndarray, positions: np.ndarray, chunk
         direction = b - a
         rel = block - a
         cross = direction[:, 0] * rel[:, 1] - direction[:, 1] * rel[:, 0]
-        out[start : start + chunk] = np.abs(cross) / np.maximum(np.linalg.norm(direction, axis=1), 1e-12)
+        out[start : start + chunk] = np.abs(cross) / np.maximum(
+            np.linalg.norm(direction, axis=1), 1e-12
+        )
     return out
 
 
@@ -168,7 +173,9 @@ def episode_metrics(
         raise ValueError(f"laps_required: expected >= 1, got {laps_required}")
 
     duration = n * dt
-    path = pos if start_position is None else np.vstack([np.asarray(start_position, float)[:2], pos])
+    path = (
+        pos if start_position is None else np.vstack([np.asarray(start_position, float)[:2], pos])
+    )
     path_length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     return {
         "ECP": 100.0 * float(distance_covered_m) / (laps_required * lap_length_m),

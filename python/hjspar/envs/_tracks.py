@@ -48,11 +48,23 @@ def _bundled(name: str) -> Any:
 
 def shared_scene(track: Any, options: Any) -> Any:
     """One TrackScene per (track, scene options), shared by every env in the process."""
-    fields = ("resolution", "edge_line_width", "curb_width", "curb_min_curvature",
-              "curb_stripe_length", "runoff", "wall_height", "margin")
+    fields = (
+        "resolution",
+        "edge_line_width",
+        "curb_width",
+        "curb_min_curvature",
+        "curb_stripe_length",
+        "runoff",
+        "wall_height",
+        "margin",
+    )
     probe = track.position(np.array([0.0, track.length / 3, 2 * track.length / 3]))
-    key = (track.source, round(track.length, 6), probe.round(6).tobytes(),
-           *(getattr(options, f) for f in fields))
+    key = (
+        track.source,
+        round(track.length, 6),
+        probe.round(6).tobytes(),
+        *(getattr(options, f) for f in fields),
+    )
     with _scene_lock:
         scene = _scene_cache.get(key)
         if scene is None:

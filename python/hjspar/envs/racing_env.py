@@ -129,12 +129,16 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         **task: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self.mode = mode
         self.dynamics = dynamics
         self.track = resolve_track(track)
-        self.config = race_config(mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task)
+        self.config = race_config(
+            mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task
+        )
         self.camera_options = camera_options(camera_width, camera_height)
         self.scene = shared_scene(self.track, scene_options or core.sim.SceneOptions())
         self._race = core.sim.Race(self.track, self.scene, self.config, self.camera_options)
@@ -156,7 +160,9 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if options and "s" in options:
             s = float(options["s"])
             if not np.isfinite(s):
-                raise ValueError(f"options['s']: expected a finite arc length, got {options['s']!r}")
+                raise ValueError(
+                    f"options['s']: expected a finite arc length, got {options['s']!r}"
+                )
             result = self._race.reset_at(s, float(options.get("speed", self.config.spawn_speed)))
         else:
             result = self._race.reset(spawn_seed)
@@ -164,7 +170,9 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         obs = self._observe()
         return obs, self._info(result, obs["state"])
 
-    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self._done:
             raise RuntimeError("step() called after the episode ended: call reset() first")
         steer, accel = self._parse_action(action)
@@ -176,7 +184,13 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if self._segmentation:
             obs["segmentation"] = self._segmentation_frame()
         self._done = result.terminated or result.truncated
-        return obs, float(result.reward), result.terminated, result.truncated, self._info(result, state)
+        return (
+            obs,
+            float(result.reward),
+            result.terminated,
+            result.truncated,
+            self._info(result, state),
+        )
 
     def render(self) -> np.ndarray | None:
         if self.render_mode == "camera":
@@ -189,10 +203,14 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     # --- Extras -------------------------------------------------------------------------------
 
-    def birdseye(self, width: int = 480, height: int = 480, metres_per_pixel: float = 0.25) -> np.ndarray:
+    def birdseye(
+        self, width: int = 480, height: int = 480, metres_per_pixel: float = 0.25
+    ) -> np.ndarray:
         """A north-up top view centred on the car, its footprint drawn (nose darker)."""
         st = self._race.car.state
-        return self.scene.birdseye(st.x, st.y, metres_per_pixel, width, height, [(st.x, st.y, st.psi)])
+        return self.scene.birdseye(
+            st.x, st.y, metres_per_pixel, width, height, [(st.x, st.y, st.psi)]
+        )
 
     @property
     def track_length(self) -> float:
@@ -200,7 +218,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     @property
     def centreline_points(self) -> np.ndarray:
-        """(M, 2) centreline points in race direction, about ``index_spacing`` apart (for metrics)."""
+        """(M, 2) centreline points in race direction, ``index_spacing`` apart (for metrics)."""
         if self._centreline is None:
             count = max(8, round(self.track.length / self.config.index_spacing))
             s = np.arange(count) * (self.track.length / count)

@@ -15,7 +15,17 @@ from hjspar.envs.racing_env import L2R_STATE_SIZE, action_space, observation_spa
 
 __all__ = ["RacingVectorEnv"]
 
-_INFO_FIELDS = ("lx", "cost", "corners_off", "violation", "progress_m", "s", "lateral", "laps_completed", "steps")
+_INFO_FIELDS = (
+    "lx",
+    "cost",
+    "corners_off",
+    "violation",
+    "progress_m",
+    "s",
+    "lateral",
+    "laps_completed",
+    "steps",
+)
 
 
 class RacingVectorEnv(VectorEnv):
@@ -48,10 +58,14 @@ class RacingVectorEnv(VectorEnv):
             raise ValueError(f"num_envs: expected an integer >= 1, got {num_envs!r}")
         self.num_envs = num_envs
         self.track = resolve_track(track)
-        self.config = race_config(mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task)
+        self.config = race_config(
+            mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task
+        )
         self.camera_options = camera_options(camera_width, camera_height)
         self.scene = shared_scene(self.track, scene_options or core.sim.SceneOptions())
-        self._races = core.sim.VectorRace(self.track, self.scene, self.config, self.camera_options, num_envs)
+        self._races = core.sim.VectorRace(
+            self.track, self.scene, self.config, self.camera_options, num_envs
+        )
         self.single_action_space = action_space()
         self.single_observation_space = observation_space(camera_height, camera_width)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -92,10 +106,11 @@ class RacingVectorEnv(VectorEnv):
         return {"image": images, "speed": speeds, "state": states}
 
     def _infos(self, results: list[Any], autoreset: np.ndarray) -> dict[str, Any]:
-        infos: dict[str, Any] = {name: np.array([getattr(r, name) for r in results]) for name in _INFO_FIELDS}
+        infos: dict[str, Any] = {
+            name: np.array([getattr(r, name) for r in results]) for name in _INFO_FIELDS
+        }
         cars = [self._races.race(i).car.state for i in range(self.num_envs)]
         infos["state"] = np.array([[c.x, c.y, c.speed, c.psi] for c in cars])
         infos["termination"] = np.array([r.reason for r in results])
         infos["autoreset"] = autoreset
         return infos
-
