@@ -1,6 +1,7 @@
 """Env throughput: steps per second through ``gymnasium.make`` with the 192x144 camera.
 
-Measures, on one core:
+Times are CPU time of the benchmarking thread (process CPU time for the vector env), best of
+``--repeats`` runs: the machine is shared, and wall time would count other processes. Measures:
   1. the full env (``gymnasium.make("hjspar/Thruxton-v0")``, its default wrappers included),
      driven by SPAR's exploration actions, resetting when an episode ends;
   2. the same steps on the bare C++ race, timing physics (``Race.step``) and rendering
@@ -37,13 +38,13 @@ def bench_gym(track: str, actions: np.ndarray) -> tuple[float, int]:
     env = gymnasium.make("hjspar/Racing-v0", track=track)
     env.reset(seed=0)
     episodes = 0
-    start = time.perf_counter()
+    start = time.thread_time()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             episodes += 1
             env.reset()
-    return time.perf_counter() - start, episodes
+    return time.thread_time() - start, episodes
 
 
 def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
@@ -56,11 +57,11 @@ def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
     state = np.empty(30, np.float32)
     physics = render = 0.0
     for a in actions:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         result = race.step(float(a[0]), float(a[1]))
-        t1 = time.perf_counter()
+        t1 = time.thread_time()
         race.observe(image, speed, state)
-        t2 = time.perf_counter()
+        t2 = time.thread_time()
         physics += t1 - t0
         render += t2 - t1
         if result.terminated or result.truncated:
@@ -69,15 +70,16 @@ def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
     return {"physics_us": 1e6 * physics / n, "render_us": 1e6 * render / n}
 
 
-def bench_vector(track: str, actions: np.ndarray, num_envs: int) -> float:
+def bench_vector(track: str, actions: np.ndarray, num_envs: int) -> tuple[float, float]:
     envs = RacingVectorEnv(num_envs=num_envs, track=track)
     envs.reset(seed=0)
     steps = max(1, len(actions) // num_envs)
     batch = np.resize(actions, (steps, num_envs, 2))
-    start = time.perf_counter()
+    wall, cpu = time.perf_counter(), time.process_time()
     for a in batch:
         envs.step(a)
-    return steps * num_envs / (time.perf_counter() - start)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return steps * num_envs / wall, steps * num_envs / cpu
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -85,16 +87,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--track", default="thruxton")
     parser.add_argument("--num-envs", type=int, default=4)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--out", help="also write the figures as JSON here")
     args = parser.parse_args(argv)
 
     actions = exploration_actions(args.steps)
     bench_gym(args.track, actions[:500])  # warm-up: scene raster, caches
-    total_s, episodes = bench_gym(args.track, actions)
-    split = bench_split(args.track, actions)
+    total_s, episodes = min(bench_gym(args.track, actions) for _ in range(args.repeats))
+    splits = [bench_split(args.track, actions) for _ in range(args.repeats)]
+    split = {key: min(s[key] for s in splits) for key in splits[0]}
     per_step_us = 1e6 * total_s / args.steps
     python_us = per_step_us - split["physics_us"] - split["render_us"]
-    vector_rate = bench_vector(args.track, actions, args.num_envs)
+    vector_wall, vector_cpu = max(
+        bench_vector(args.track, actions, args.num_envs) for _ in range(args.repeats)
+    )
     figures = {
         "steps": args.steps,
         "episodes": episodes,
@@ -103,7 +109,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         **split,
         "python_us": python_us,
         "vector_envs": args.num_envs,
-        "vector_steps_per_s": vector_rate,
+        "vector_steps_per_s_wall": vector_wall,
+        "vector_steps_per_cpu_s": vector_cpu,
     }
     rate = figures["gym_steps_per_s"]
     print(
@@ -119,7 +126,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"rendering {split['render_us']:.1f} us, "
         f"Python (env, wrappers, info) {python_us:.1f} us"
     )
-    print(f"  vector env, {args.num_envs} cars stepped in C++: {vector_rate:10.0f} steps/s")
+    print(
+        f"  vector env, {args.num_envs} cars stepped in C++: {vector_wall:10.0f} steps/s wall, "
+        f"{vector_cpu:.0f} steps per CPU second"
+    )
     if args.out:
         with atomic_write(args.out, "w") as f:
             json.dump(figures, f, indent=2)

@@ -1,5 +1,8 @@
 // Physics-only and camera benchmarks in C++: steps per second of each car model, and frames per
-// second of the front camera (no Python). Usage: sim_bench [track.csv] [steps]
+// second of the front camera (no Python), in CPU time of one thread.
+// Usage: sim_bench [track.csv] [steps]
+#include <time.h>
+
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -14,8 +17,16 @@
 #include "hjspar/track.hpp"
 
 namespace {
-using Clock = std::chrono::steady_clock;
-double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+// CPU time of this thread: the machine is shared, and wall time would count other processes.
+struct Clock {
+  using time_point = double;
+  static double now() {
+    timespec ts;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+  }
+};
+double seconds_since(double t0) { return Clock::now() - t0; }
 
 // Random but smooth actions, the same for every model.
 std::vector<double> action_sequence(int steps) {

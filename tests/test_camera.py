@@ -106,7 +106,7 @@ def test_off_track_view_shows_the_wall_up_close(camera: object, scene: object) -
     outer = -RADIUS - HALF_WIDTH - 6.0  # the camera (2.1 m ahead) is 3.9 m from the wall
     _, seg = camera.render(scene, 60.0, outer, -np.pi / 2, segmentation=True)
     assert np.mean(seg[62:86, 60:132] == WALL) > 0.9
-    assert np.all(seg[:55] == SKY) and np.all(seg[92:] == GRASS)
+    assert np.all(seg[:35] == SKY) and np.all(seg[92:] == GRASS)
 
 
 def test_birdseye_draws_the_track_and_the_car(scene: object) -> None:

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -31,7 +32,7 @@ Rgb mix(const Rgb& a, const Rgb& b, double t) {
 }
 
 const Rgb kHaze{186, 189, 194};
-const Rgb kSkyTop{118, 122, 132};
+const Rgb kSkyTop{140, 143, 150};
 const Rgb kWallTop{150, 152, 156};
 }  // namespace
 
@@ -47,7 +48,7 @@ std::uint32_t material_colour(std::uint8_t code) {
     case Material::kCurbRed: return scaled({196, 32, 30}, 0.06);
     case Material::kCurbWhite: return scaled({236, 236, 236}, 0.04);
     case Material::kGrass: return scaled({66, 104, 46}, 0.35);
-    case Material::kWall: return scaled({44, 46, 50}, 0.45);
+    case Material::kWall: return scaled({34, 36, 40}, 0.45);
     case Material::kStartLine: return shade > 0.5 ? pack_rgb(240, 240, 240) : pack_rgb(28, 28, 30);
     case Material::kSky: return pack(kHaze);
   }
@@ -125,6 +126,19 @@ double Camera::trace_wall(const TrackScene::View& view, double res, double px, d
   return std::numeric_limits<double>::infinity();
 }
 
+namespace {
+// Writes one packed RGB pixel; `wide` stores 4 bytes (the 4th is overwritten by the next pixel).
+inline void put(std::uint8_t* p, std::uint32_t colour, bool wide) {
+  if (wide) {
+    std::memcpy(p, &colour, 4);
+  } else {
+    p[0] = static_cast<std::uint8_t>(colour);
+    p[1] = static_cast<std::uint8_t>(colour >> 8);
+    p[2] = static_cast<std::uint8_t>(colour >> 16);
+  }
+}
+}  // namespace
+
 void Camera::render(const TrackScene& scene, double x, double y, double psi, std::uint8_t* rgb,
                     std::uint8_t* segmentation) const {
   const int w = options_.width, h = options_.height;
@@ -134,36 +148,59 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
   const double cam_x = (x + options_.forward * c - scene.origin_x()) / res;  // in cells
   const double cam_y = (y + options_.forward * s - scene.origin_y()) / res;
 
-  // Per column: the first row of wall (top) and of ground (foot), and the wall's colours.
-  int top[4096], foot[4096];
-  std::uint32_t wall_colour[4096], rail_colour[4096];
-  int rail_end[4096];
-  const double wall_h = scene.options().wall_height, cam_h = options_.mount_height;
-  for (int u = 0; u < w; ++u) {
+  // Per column: the wall distance, from one sphere-traced ray per column. Even columns are
+  // traced; an odd column between two similar distances takes their mean (walls are smooth),
+  // else it is traced too, so wall edges stay exact.
+  double distance[4096];
+  std::uint8_t wall_code[4096];
+  auto trace = [&](int u) {
     const Column& col = columns_[u];
     const double dx = (c - s * col.lateral_slope) / col.norm, dy = (s + c * col.lateral_slope) / col.norm;
-    std::uint8_t code = TrackScene::kSolidCode;
-    const double d = trace_wall(view, res, cam_x, cam_y, dx, dy, &code);
+    wall_code[u] = TrackScene::kSolidCode;
+    distance[u] = trace_wall(view, res, cam_x, cam_y, dx, dy, &wall_code[u]);
+  };
+  for (int u = 0; u < w; u += 2) trace(u);
+  for (int u = 1; u < w; u += 2) {
+    if (u + 1 >= w) {
+      trace(u);
+      continue;
+    }
+    const double a = distance[u - 1], b = distance[u + 1];
+    if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.03 * std::min(a, b) && a > 0.5) {
+      distance[u] = 0.5 * (a + b);
+      wall_code[u] = wall_code[u - 1];
+    } else {
+      trace(u);
+    }
+  }
+
+  // Per column: the first row of wall (top), of its darker body below the rail, and of ground.
+  int top[4096], rail_end[4096], foot[4096];
+  std::uint32_t wall_colour[4096], rail_colour[4096];
+  const double wall_h = scene.options().wall_height, cam_h = options_.mount_height;
+  int min_top = h, max_foot = first_ground_row_;
+  for (int u = 0; u < w; ++u) {
+    const double d = distance[u];
     if (!std::isfinite(d)) {  // nothing within max_distance: ground up to the horizon
       top[u] = foot[u] = rail_end[u] = first_ground_row_;
       wall_colour[u] = rail_colour[u] = haze_colour_;
-      continue;
-    }
-    if (d < 1e-3) {  // the camera is inside a wall
+    } else if (d < 1e-3) {  // the camera is inside a wall
       top[u] = 0;
       foot[u] = rail_end[u] = h;
-      wall_colour[u] = rail_colour[u] = palette_[code];
-      continue;
+      wall_colour[u] = rail_colour[u] = palette_[wall_code[u]];
+    } else {
+      const double t = d / columns_[u].norm;  // forward distance of the wall along this column
+      const double top_row = centre_row_ - (wall_h - cam_h) * focal_ / t;
+      const double foot_row = centre_row_ + cam_h * focal_ / t;
+      top[u] = std::clamp(static_cast<int>(std::ceil(top_row)), 0, h);
+      foot[u] = std::clamp(static_cast<int>(std::ceil(foot_row)), first_ground_row_, h);
+      rail_end[u] = std::clamp(static_cast<int>(std::ceil(top_row + 0.15 * (foot_row - top_row))), 0, h);
+      const int level = haze_level(d);
+      wall_colour[u] = palette_[level * 256 + wall_code[u]];
+      rail_colour[u] = pack(mix(kWallTop, kHaze, static_cast<double>(level) / (kHazeLevels - 1)));
     }
-    const double t = d / col.norm;  // forward distance of the wall along this column
-    const double top_row = centre_row_ - (wall_h - cam_h) * focal_ / t;
-    const double foot_row = centre_row_ + cam_h * focal_ / t;
-    top[u] = std::clamp(static_cast<int>(std::ceil(top_row)), 0, h);
-    foot[u] = std::clamp(static_cast<int>(std::ceil(foot_row)), first_ground_row_, h);
-    rail_end[u] = std::clamp(static_cast<int>(std::ceil(top_row + 0.15 * (foot_row - top_row))), 0, h);
-    const int level = haze_level(d);
-    wall_colour[u] = palette_[level * 256 + code];
-    rail_colour[u] = pack(mix(kWallTop, kHaze, static_cast<double>(level) / (kHazeLevels - 1)));
+    min_top = std::min(min_top, top[u]);
+    max_foot = std::max(max_foot, foot[u]);
   }
 
   const double bx = (x - scene.origin_x()) / res, by = (y - scene.origin_y()) / res;
@@ -175,11 +212,16 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
   for (int v = 0; v < h; ++v) {
     std::uint8_t* __restrict out = rgb + static_cast<std::size_t>(v) * w * 3;
     std::uint8_t* __restrict seg = segmentation ? segmentation + static_cast<std::size_t>(v) * w : nullptr;
-    const bool ground_row = v >= first_ground_row_;
+    const bool last_row = v == h - 1;
+    if (v < min_top) {  // sky only
+      for (int u = 0; u < w; ++u) put(out + 3 * u, sky_[v], true);
+      if (seg) std::memset(seg, kSkyClass, w);
+      continue;
+    }
     // Along a ground row the ground point moves linearly with u: (gx, gy) + u (ex, ey), in cells.
     double gx = 0, gy = 0, ex = 0, ey = 0;
     const std::uint8_t* row_haze = nullptr;
-    if (ground_row) {
+    if (v >= first_ground_row_) {
       const double t = row_forward_[v - first_ground_row_];
       const double fwd = (options_.forward + t) / res, left0 = t * col0 / res, dleft = t * dcol / res;
       gx = bx + c * fwd - s * left0;
@@ -188,26 +230,33 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
       ey = c * dleft;
       row_haze = haze + static_cast<std::size_t>(v - first_ground_row_) * w;
     }
-    const std::uint32_t sky = sky_[v];
+    auto ground = [&](int u) {
+      const double px = gx + u * ex, py = gy + u * ey;
+      return (px >= 0 && py >= 0) ? view.code(static_cast<int>(px), static_cast<int>(py)) : TrackScene::kSolidCode;
+    };
+    if (v >= max_foot) {  // ground only: the tight loop
+      for (int u = 0; u < w; ++u) {
+        const std::uint8_t code = ground(u);
+        put(out + 3 * u, palette[row_haze[u] * 256 + code], !last_row || u + 1 < w);
+        if (seg) seg[u] = static_cast<std::uint8_t>(code >> kShadeBits);
+      }
+      continue;
+    }
     for (int u = 0; u < w; ++u) {
       std::uint32_t colour;
       std::uint8_t cls;
       if (v >= foot[u]) {
-        const double px = gx + u * ex, py = gy + u * ey;
-        const std::uint8_t code = (px >= 0 && py >= 0) ? view.code(static_cast<int>(px), static_cast<int>(py))
-                                                       : TrackScene::kSolidCode;
+        const std::uint8_t code = ground(u);
         colour = palette[row_haze[u] * 256 + code];
         cls = static_cast<std::uint8_t>(code >> kShadeBits);
       } else if (v >= top[u]) {
         colour = v < rail_end[u] ? rail_colour[u] : wall_colour[u];
         cls = kWallClass;
       } else {
-        colour = sky;
+        colour = sky_[v];
         cls = kSkyClass;
       }
-      out[3 * u] = static_cast<std::uint8_t>(colour);
-      out[3 * u + 1] = static_cast<std::uint8_t>(colour >> 8);
-      out[3 * u + 2] = static_cast<std::uint8_t>(colour >> 16);
+      put(out + 3 * u, colour, !last_row || u + 1 < w);
       if (seg) seg[u] = cls;
     }
   }

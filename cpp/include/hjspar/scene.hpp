@@ -40,7 +40,7 @@ struct SceneOptions {
   double curb_min_curvature = 1.0 / 200.0;  // 1/m of the centreline (smoothed) for a curb
   double curb_stripe_length = 1.5;   // m along the track per red or white block
   double runoff = 12.0;              // m from the edge to the wall
-  double wall_height = 1.2;          // m
+  double wall_height = 2.0;          // m
   double margin = 4.0;               // m of raster beyond the walls
 
   void validate() const;  // throws std::invalid_argument naming the field
