@@ -70,8 +70,10 @@ def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
     return {"physics_us": 1e6 * physics / n, "render_us": 1e6 * render / n}
 
 
-def bench_vector(track: str, actions: np.ndarray, num_envs: int) -> tuple[float, float]:
-    envs = RacingVectorEnv(num_envs=num_envs, track=track)
+def bench_vector(
+    track: str, actions: np.ndarray, num_envs: int, threads: int
+) -> tuple[float, float]:
+    envs = RacingVectorEnv(num_envs=num_envs, track=track, num_threads=threads)
     envs.reset(seed=0)
     steps = max(1, len(actions) // num_envs)
     batch = np.resize(actions, (steps, num_envs, 2))
@@ -98,9 +100,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     split = {key: min(s[key] for s in splits) for key in splits[0]}
     per_step_us = 1e6 * total_s / args.steps
     python_us = per_step_us - split["physics_us"] - split["render_us"]
-    vector_wall, vector_cpu = max(
-        bench_vector(args.track, actions, args.num_envs) for _ in range(args.repeats)
-    )
+    vector = {
+        threads: max(
+            bench_vector(args.track, actions, args.num_envs, threads) for _ in range(args.repeats)
+        )
+        for threads in (1, 2)
+    }
     figures = {
         "steps": args.steps,
         "episodes": episodes,
@@ -109,8 +114,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         **split,
         "python_us": python_us,
         "vector_envs": args.num_envs,
-        "vector_steps_per_s_wall": vector_wall,
-        "vector_steps_per_cpu_s": vector_cpu,
+        "vector": {
+            f"{t}_threads": {"steps_per_s_wall": w, "steps_per_cpu_s": c}
+            for t, (w, c) in vector.items()
+        },
     }
     rate = figures["gym_steps_per_s"]
     print(
@@ -126,10 +133,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"rendering {split['render_us']:.1f} us, "
         f"Python (env, wrappers, info) {python_us:.1f} us"
     )
-    print(
-        f"  vector env, {args.num_envs} cars stepped in C++: {vector_wall:10.0f} steps/s wall, "
-        f"{vector_cpu:.0f} steps per CPU second"
-    )
+    for threads, (wall, cpu) in vector.items():
+        print(
+            f"  vector env, {args.num_envs} cars stepped in C++ on {threads} thread(s): "
+            f"{wall:8.0f} steps/s wall, {cpu:8.0f} steps per CPU second"
+        )
     if args.out:
         with atomic_write(args.out, "w") as f:
             json.dump(figures, f, indent=2)

@@ -306,6 +306,8 @@ void bind_race(py::module_& m) {
            }),
            "track_csv"_a, "scene"_a, "config"_a, "camera"_a, "count"_a)
       .def_property_readonly("size", &VectorRace::size)
+      .def_property("threads", &VectorRace::threads, &VectorRace::set_threads,
+                    "OpenMP threads the races are spread over (set 0 for OpenMP's default)")
       .def("race", py::overload_cast<int>(&VectorRace::race, py::const_), "i"_a, py::return_value_policy::reference_internal)
       .def(
           "reset",

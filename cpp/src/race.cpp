@@ -8,6 +8,10 @@
 
 #include "hjspar/vehicle.hpp"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace hjspar {
 
 namespace {
@@ -212,11 +216,21 @@ VectorRace::VectorRace(const Track& track, std::shared_ptr<const TrackScene> sce
   races_.reserve(count);
   for (int i = 0; i < count; ++i) races_.emplace_back(track, scene, config, camera);
   needs_reset_.assign(count, 0);
+  set_threads(0);
+}
+
+void VectorRace::set_threads(int threads) {
+  if (threads < 0) throw std::invalid_argument("VectorRace: threads must be >= 0, got " + std::to_string(threads));
+#ifdef _OPENMP
+  threads_ = threads == 0 ? omp_get_max_threads() : threads;
+#else
+  threads_ = 1;
+#endif
 }
 
 void VectorRace::reset(const std::uint64_t* seeds, StepResult* results) {
   const int n = size();
-#pragma omp parallel for schedule(static) if (n > 1)
+#pragma omp parallel for schedule(static) num_threads(threads_) if (n > 1 && threads_ > 1)
   for (int i = 0; i < n; ++i) {
     results[i] = races_[i].reset(seeds[i]);
     needs_reset_[i] = 0;
@@ -232,7 +246,7 @@ void VectorRace::step(const double* actions, StepResult* results, bool* autorese
       throw ActionError("env " + std::to_string(i) + ": " + e.what());
     }
   }
-#pragma omp parallel for schedule(static) if (n > 1)
+#pragma omp parallel for schedule(static) num_threads(threads_) if (n > 1 && threads_ > 1)
   for (int i = 0; i < n; ++i) {
     autoreset[i] = needs_reset_[i] != 0;
     results[i] = autoreset[i] ? races_[i].respawn() : races_[i].step(actions[2 * i], actions[2 * i + 1]);
@@ -244,7 +258,7 @@ void VectorRace::observe(std::uint8_t* images, float* speeds, float* states) con
   const int n = size();
   const CameraOptions& cam = races_[0].camera().options();
   const std::size_t frame = static_cast<std::size_t>(cam.width) * cam.height * 3;
-#pragma omp parallel for schedule(static) if (n > 1)
+#pragma omp parallel for schedule(static) num_threads(threads_) if (n > 1 && threads_ > 1)
   for (int i = 0; i < n; ++i)
     races_[i].observe(images ? images + i * frame : nullptr, speeds ? speeds + i : nullptr,
                       states ? states + static_cast<std::size_t>(i) * Car::kL2RStateSize : nullptr);

@@ -131,6 +131,9 @@ class VectorRace {
              const CameraOptions& camera, int count);
 
   int size() const { return static_cast<int>(races_.size()); }
+  // OpenMP threads the races are spread over (0: OpenMP's default; 1: serial).
+  void set_threads(int threads);
+  int threads() const { return threads_; }
   Race& race(int i) { return races_.at(i); }
   const Race& race(int i) const { return races_.at(i); }
 
@@ -145,6 +148,7 @@ class VectorRace {
  private:
   std::vector<Race> races_;
   std::vector<char> needs_reset_;
+  int threads_ = 1;
 };
 
 }  // namespace hjspar

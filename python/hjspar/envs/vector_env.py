@@ -34,7 +34,8 @@ class RacingVectorEnv(VectorEnv):
     Same arguments, spaces, rewards and rules as ``RacingEnv`` (its docstring), batched along a
     leading axis. Finished sub-envs reset on their next step (Gymnasium's ``NEXT_STEP``
     autoreset): that step ignores their action and returns the first observation of the new
-    episode with reward 0. ``infos`` holds one array per key (``lx``, ``cost``, ``corners_off``,
+    episode with reward 0. ``num_threads`` caps the OpenMP threads the cars are spread over
+    (default: OpenMP's, i.e. ``OMP_NUM_THREADS`` or every core). ``infos`` holds one array per key (``lx``, ``cost``, ``corners_off``,
     ``violation``, ``progress_m``, ``s``, ``lateral``, ``laps_completed``, ``steps``, ``state``
     (num_envs, 4) = [x, y, v, psi], ``termination`` (strings) and ``autoreset``).
     """
@@ -50,6 +51,7 @@ class RacingVectorEnv(VectorEnv):
         camera_width: int = 192,
         camera_height: int = 144,
         max_steps: int = 50_000,
+        num_threads: int | None = None,
         car_params: Any | None = None,
         scene_options: Any | None = None,
         **task: Any,
@@ -66,6 +68,10 @@ class RacingVectorEnv(VectorEnv):
         self._races = core.sim.VectorRace(
             self.track, self.scene, self.config, self.camera_options, num_envs
         )
+        if num_threads is not None:
+            if not isinstance(num_threads, int) or num_threads < 1:
+                raise ValueError(f"num_threads: expected an integer >= 1, got {num_threads!r}")
+            self._races.threads = num_threads
         self.single_action_space = action_space()
         self.single_observation_space = observation_space(camera_height, camera_width)
         self.action_space = batch_space(self.single_action_space, num_envs)
