@@ -194,6 +194,21 @@ def test_the_classical_driver_laps_the_oval(oval_csv: str, dynamics: str) -> Non
     assert m["AATS"] > 60.0
 
 
+def test_the_classical_driver_beats_l2rs_mpc_on_thruxton() -> None:
+    env = gymnasium.make("hjspar/Thruxton-v0", mode="eval", camera_width=16, camera_height=12)
+    driver = PurePursuitDriver(env.unwrapped.track)
+    _, info = env.reset(seed=0)
+    worst_corners = 0
+    for _ in range(5000):
+        _, _, terminated, truncated, info = env.step(driver.act(info))
+        worst_corners = max(worst_corners, info["corners_off"])
+        if terminated or truncated:
+            break
+    assert info["termination"] == "success" and worst_corners == 0
+    average_kmh = env.unwrapped.track_length / info["lap_times"][0] * 3.6
+    assert average_kmh > 45.1  # L2R's MPC (the paper's Table 4)
+
+
 def test_kinematic_mode_moves_like_the_nominal_model(oval_csv: str) -> None:
     env = make(oval_csv, mode="eval", dynamics="kinematic")
     env.reset(seed=0)

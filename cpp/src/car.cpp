@@ -47,6 +47,7 @@ void Car::reset(double x, double y, double psi, double speed) {
   if (!(speed >= 0) || !std::isfinite(speed))
     throw std::invalid_argument("Car.reset: speed must be finite and >= 0, got " + std::to_string(speed));
   state_ = CarState{};
+  steps_ = 0;
   state_.x = x;
   state_.y = y;
   state_.psi = detail::wrap_angle(psi);
@@ -62,7 +63,8 @@ void Car::step(double steer, double accel) {
     detail::step_kinematic(params_, wheel_angle, acceleration, state_);
   else
     detail::step_dynamic(params_, wheel_angle, acceleration, state_);
-  state_.time += vehicle::kControlPeriod;
+  ++steps_;
+  state_.time = static_cast<double>(steps_) * vehicle::kControlPeriod;
 }
 
 void Car::l2r_state(double track_id, float* out) const {

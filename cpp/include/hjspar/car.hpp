@@ -87,6 +87,7 @@ class Car {
   CarModel model_;
   CarParams params_;
   CarState state_;
+  long long steps_ = 0;  // since reset: time = steps * control period, without round-off drift
 };
 
 // Throws ActionError unless steer and accel are finite and in [-1, 1].
