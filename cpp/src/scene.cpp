@@ -52,7 +52,7 @@ std::uint8_t make_code(Material m, double shade01) {
 // Centreline quantities on a regular s grid, linearly interpolated (cheap per-cell lookups).
 class Profile {
  public:
-  Profile(const Track& track, double step) : length_(track.length()) {
+  Profile(const Track& track, double step, double smoothing_half_window) : length_(track.length()) {
     n_ = std::max(8, static_cast<int>(std::ceil(length_ / step)));
     step_ = length_ / n_;
     left_.resize(n_);
@@ -64,23 +64,28 @@ class Profile {
       right_[i] = track.width_right(s);
       curvature_[i] = track.curvature(s);
     }
+    // Moving average of the curvature over +-smoothing_half_window (around the loop).
+    const int k = std::max(1, static_cast<int>(smoothing_half_window / step_));
+    smoothed_.resize(n_);
+    for (int i = 0; i < n_; ++i) {
+      double sum = 0;
+      for (int j = -k; j <= k; ++j) sum += curvature_[((i + j) % n_ + n_) % n_];
+      smoothed_[i] = sum / (2 * k + 1);
+    }
   }
   double length() const { return length_; }
   double left(double s) const { return at(left_, s); }
   double right(double s) const { return at(right_, s); }
   double curvature(double s) const { return at(curvature_, s); }
-  // Mean curvature over [s - half, s + half].
-  double smoothed_curvature(double s, double half) const {
-    const int k = std::max(1, static_cast<int>(half / step_));
-    double sum = 0;
-    for (int j = -k; j <= k; ++j) sum += curvature(s + j * step_);
-    return sum / (2 * k + 1);
-  }
+  double smoothed_curvature(double s) const { return at(smoothed_, s); }
 
  private:
   double at(const std::vector<double>& v, double s) const {
-    double u = std::fmod(s, length_);
-    if (u < 0) u += length_;
+    double u = s;
+    if (u < 0 || u >= length_) {
+      u = std::fmod(u, length_);
+      if (u < 0) u += length_;
+    }
     const double f = u / step_;
     const int i = std::min(static_cast<int>(f), n_ - 1);
     const double t = f - i;
@@ -88,7 +93,7 @@ class Profile {
   }
   double length_, step_ = 1;
   int n_ = 0;
-  std::vector<double> left_, right_, curvature_;
+  std::vector<double> left_, right_, curvature_, smoothed_;
 };
 
 }  // namespace
@@ -121,7 +126,8 @@ std::uint8_t TrackScene::code_at(double x, double y) const {
 void TrackScene::rasterise(const Track& track) {
   const SceneOptions& o = options_;
   const double res = o.resolution;
-  const Profile profile(track, 0.25);
+  const double curb_half_window = 8.0;  // m of centreline the curb decision is smoothed over
+  const Profile profile(track, 0.25, curb_half_window);
   const double length = profile.length();
   const double wall_band = 1.0;  // m of wall cells splatted beyond the wall line
 
@@ -186,7 +192,6 @@ void TrackScene::rasterise(const Track& track) {
   }
 
   codes_.assign(best_abs.size(), kSolidCode);
-  const double curb_half_window = 8.0;  // m of centreline the curb decision is smoothed over
   for (int ty = 0; ty < tiles_y_; ++ty) {
     for (int tx = 0; tx < tiles_x_; ++tx) {
       const std::int32_t t = tiles_[ty * tiles_x_ + tx];
@@ -206,7 +211,7 @@ void TrackScene::rasterise(const Track& track) {
             const int panel = static_cast<int>(std::floor(cs / 4.0));
             code = make_code(Material::kWall, 0.35 + 0.3 * ((panel & 1) ? 1.0 : 0.0) + 0.1 * fine);
           } else if (beyond >= 0) {
-            const double kc = profile.smoothed_curvature(cs, curb_half_window);
+            const double kc = profile.smoothed_curvature(cs);
             const bool inside = left ? kc > o.curb_min_curvature : kc < -o.curb_min_curvature;
             if (beyond < o.curb_width && inside) {
               const bool red = static_cast<int>(std::floor(cs / o.curb_stripe_length)) & 1;
