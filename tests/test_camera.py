@@ -88,7 +88,8 @@ def test_curbs_mark_the_inside_of_corners(camera: object, scene: object) -> None
     assert np.median(cols) < 110  # on the left: the inside of a left-hander
     assert np.any(seg == CURB_RED) and np.any(seg == CURB_WHITE)
     red = rgb[seg == CURB_RED].astype(int)
-    assert np.all(red[:, 0] > red[:, 1] + 40)
+    # Mostly clearly red (far pixels average their footprint, red with white blocks).
+    assert np.mean(red[:, 0] > red[:, 1] + 40) > 0.7
 
 
 def test_other_sizes_and_bad_options(scene: object) -> None:

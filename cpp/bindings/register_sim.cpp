@@ -179,7 +179,7 @@ void bind_camera(py::module_& m) {
   opts.def(py::init<>()).def("validate", &CameraOptions::validate);
 #define HJSPAR_FIELD(name) opts.def_readwrite(#name, &CameraOptions::name);
   HJSPAR_FIELD(width) HJSPAR_FIELD(height) HJSPAR_FIELD(fov_deg) HJSPAR_FIELD(forward) HJSPAR_FIELD(mount_height)
-  HJSPAR_FIELD(max_distance) HJSPAR_FIELD(haze_distance)
+  HJSPAR_FIELD(max_distance) HJSPAR_FIELD(haze_distance) HJSPAR_FIELD(antialias_distance)
 #undef HJSPAR_FIELD
 
   py::class_<Camera>(m, "Camera", "Renders the front camera's view of a TrackScene")

@@ -63,6 +63,8 @@ void CameraOptions::validate() const {
   require(std::isfinite(mount_height) && mount_height > 0.05, "mount_height", "a height above 0.05 m", mount_height);
   require(std::isfinite(max_distance) && max_distance > 1, "max_distance", "a distance above 1 m", max_distance);
   require(std::isfinite(haze_distance) && haze_distance > 0, "haze_distance", "a positive distance", haze_distance);
+  require(!std::isnan(antialias_distance) && antialias_distance >= 0, "antialias_distance", "a distance >= 0",
+          antialias_distance);
 }
 
 Camera::Camera(const CameraOptions& options) : options_(options) {
@@ -219,25 +221,51 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
       continue;
     }
     // Along a ground row the ground point moves linearly with u: (gx, gy) + u (ex, ey), in cells.
-    double gx = 0, gy = 0, ex = 0, ey = 0;
+    // Far rows (ground points beyond kAntiAliasDistance) average 2 x 2 sub-pixel samples.
+    struct Line {
+      double gx = 0, gy = 0, ex = 0, ey = 0;
+    };
+    auto line_at = [&](double t) {
+      const double fwd = (options_.forward + t) / res, left0 = t * col0 / res, dleft = t * dcol / res;
+      return Line{bx + c * fwd - s * left0, by + s * fwd + c * left0, -s * dleft, c * dleft};
+    };
+    Line line, sub[4];
+    bool anti_alias = false;
     const std::uint8_t* row_haze = nullptr;
     if (v >= first_ground_row_) {
       const double t = row_forward_[v - first_ground_row_];
-      const double fwd = (options_.forward + t) / res, left0 = t * col0 / res, dleft = t * dcol / res;
-      gx = bx + c * fwd - s * left0;
-      gy = by + s * fwd + c * left0;
-      ex = -s * dleft;
-      ey = c * dleft;
+      line = line_at(t);
       row_haze = haze + static_cast<std::size_t>(v - first_ground_row_) * w;
+      anti_alias = t > options_.antialias_distance;
+      if (anti_alias) {  // 4 sub-rows across the pixel's depth footprint
+        const double hf = options_.mount_height * focal_;
+        for (int k = 0; k < 4; ++k) sub[k] = line_at(hf / (v - 0.375 + 0.25 * k - centre_row_));
+        line = sub[2];  // the pixel's own sample (class, segmentation) is one of the four
+      }
     }
-    auto ground = [&](int u) {
-      const double px = gx + u * ex, py = gy + u * ey;
+    auto lookup = [&](const Line& l, int u) {
+      const double px = l.gx + u * l.ex, py = l.gy + u * l.ey;
       return (px >= 0 && py >= 0) ? view.code(static_cast<int>(px), static_cast<int>(py)) : TrackScene::kSolidCode;
+    };
+    auto ground = [&](int u) { return lookup(line, u); };
+    // The pixel's colour from its code or, on rows seen at a grazing angle, the mean over its
+    // depth footprint: thin lines along the road then stay continuous instead of breaking up.
+    auto ground_colour = [&](int u, std::uint8_t code) {
+      const std::uint32_t* pal = palette + row_haze[u] * 256;
+      if (!anti_alias) return pal[code];
+      std::uint32_t r = 0, g = 0, b = 0;
+      for (int k = 0; k < 4; ++k) {
+        const std::uint32_t q = pal[k == 2 ? code : lookup(sub[k], u)];
+        r += q & 255;
+        g += (q >> 8) & 255;
+        b += (q >> 16) & 255;
+      }
+      return ((r + 2) / 4) | (((g + 2) / 4) << 8) | (((b + 2) / 4) << 16);
     };
     if (v >= max_foot) {  // ground only: the tight loop
       for (int u = 0; u < w; ++u) {
         const std::uint8_t code = ground(u);
-        put(out + 3 * u, palette[row_haze[u] * 256 + code], !last_row || u + 1 < w);
+        put(out + 3 * u, ground_colour(u, code), !last_row || u + 1 < w);
         if (seg) seg[u] = static_cast<std::uint8_t>(code >> kShadeBits);
       }
       continue;
@@ -247,7 +275,7 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
       std::uint8_t cls;
       if (v >= foot[u]) {
         const std::uint8_t code = ground(u);
-        colour = palette[row_haze[u] * 256 + code];
+        colour = ground_colour(u, code);
         cls = static_cast<std::uint8_t>(code >> kShadeBits);
       } else if (v >= top[u]) {
         colour = v < rail_end[u] ? rail_colour[u] : wall_colour[u];

@@ -229,7 +229,7 @@ void TrackScene::rasterise(const Track& track) {
           } else {
             // Large patches and a fine grain, low in contrast like worn asphalt.
             code = make_code(Material::kAsphalt, 0.5 + 0.5 * (value_noise(ix, iy, 25, 3) - 0.5) +
-                                                     0.35 * (value_noise(ix, iy, 2, 4) - 0.5) + 0.15 * (fine - 0.5));
+                                                     0.35 * (value_noise(ix, iy, 3, 4) - 0.5) + 0.08 * (fine - 0.5));
           }
           codes_[c] = code;
         }

@@ -24,6 +24,9 @@ struct CameraOptions {
   double mount_height = 0.7;    // m above the ground
   double max_distance = 150.0;  // m: ground and walls beyond this are haze
   double haze_distance = 120.0; // m: haze reaches 63% at this distance
+  // Ground rows beyond this forward distance average 4 samples over their depth footprint, so
+  // edge lines seen at a grazing angle stay continuous (+inf: one sample per pixel).
+  double antialias_distance = 4.0;
 
   void validate() const;  // throws std::invalid_argument naming the field
 };
