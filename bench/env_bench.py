@@ -49,7 +49,7 @@ def bench_gym(track: str, actions: np.ndarray) -> tuple[float, int]:
 
 def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
     env = gymnasium.make("hjspar/Racing-v0", track=track).unwrapped
-    env.reset(seed=0)
+    env.reset(seed=0)  # the same seed and resets as bench_gym: the same episodes
     race = env.race
     h, w = env.camera_options.height, env.camera_options.width
     image = np.empty((h, w, 3), np.uint8)
@@ -65,7 +65,7 @@ def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
         physics += t1 - t0
         render += t2 - t1
         if result.terminated or result.truncated:
-            race.respawn()
+            env.reset()
     n = len(actions)
     return {"physics_us": 1e6 * physics / n, "render_us": 1e6 * render / n}
 
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(
         f"  split per step: physics {split['physics_us']:.1f} us, "
         f"rendering {split['render_us']:.1f} us, "
-        f"Python (env, wrappers, info) {python_us:.1f} us"
+        f"Python (env, wrappers, info, resets) {python_us:.1f} us"
     )
     for threads, (wall, cpu) in vector.items():
         print(

@@ -150,9 +150,9 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
   const double cam_x = (x + options_.forward * c - scene.origin_x()) / res;  // in cells
   const double cam_y = (y + options_.forward * s - scene.origin_y()) / res;
 
-  // Per column: the wall distance, from one sphere-traced ray per column. Even columns are
-  // traced; an odd column between two similar distances takes their mean (walls are smooth),
-  // else it is traced too, so wall edges stay exact.
+  // Per column: the wall distance, from one sphere-traced ray per column. Every 4th column is
+  // traced; a column between two traced ones whose distances agree within 5% takes the linear
+  // interpolation (walls are smooth), else it is traced too, so wall edges stay exact.
   double distance[4096];
   std::uint8_t wall_code[4096];
   auto trace = [&](int u) {
@@ -161,19 +161,32 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
     wall_code[u] = TrackScene::kSolidCode;
     distance[u] = trace_wall(view, res, cam_x, cam_y, dx, dy, &wall_code[u]);
   };
-  for (int u = 0; u < w; u += 2) trace(u);
-  for (int u = 1; u < w; u += 2) {
-    if (u + 1 >= w) {
-      trace(u);
-      continue;
+  auto similar = [&](int a, int b) {
+    const double da = distance[a], db = distance[b];
+    return std::isfinite(da) && std::isfinite(db) && da > 0.5 && std::abs(da - db) < 0.05 * std::min(da, db);
+  };
+  // Fills the columns strictly between a and b (both traced).
+  auto fill = [&](auto&& self, int a, int b) -> void {
+    if (b - a < 2) return;
+    if (similar(a, b)) {
+      for (int u = a + 1; u < b; ++u) {
+        const double t = static_cast<double>(u - a) / (b - a);
+        distance[u] = distance[a] + t * (distance[b] - distance[a]);
+        wall_code[u] = t < 0.5 ? wall_code[a] : wall_code[b];
+      }
+      return;
     }
-    const double a = distance[u - 1], b = distance[u + 1];
-    if (std::isfinite(a) && std::isfinite(b) && std::abs(a - b) < 0.03 * std::min(a, b) && a > 0.5) {
-      distance[u] = 0.5 * (a + b);
-      wall_code[u] = wall_code[u - 1];
-    } else {
-      trace(u);
-    }
+    const int mid = (a + b) / 2;
+    trace(mid);
+    self(self, a, mid);
+    self(self, mid, b);
+  };
+  constexpr int kStride = 4;
+  trace(0);
+  for (int a = 0; a < w - 1; a += kStride) {
+    const int b = std::min(a + kStride, w - 1);
+    trace(b);
+    fill(fill, a, b);
   }
 
   // Per column: the first row of wall (top), of its darker body below the rail, and of ground.
