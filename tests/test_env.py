@@ -276,3 +276,16 @@ def test_off_track_car_reports_negative_lx(oval_csv: str) -> None:
 def test_bundled_track_names_resolve(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="bundled"):
         RacingEnv(track="no-such-circuit")
+
+
+def test_render_modes_and_segmentation(oval_csv: str) -> None:
+    env = RacingEnv(track=oval_csv, mode="eval", render_mode="camera", segmentation=True)
+    obs, info = env.reset(seed=0)
+    np.testing.assert_array_equal(env.render(), obs["image"])
+    assert set(np.unique(obs["segmentation"])) <= set(range(8))
+    assert info["heading_error"] == pytest.approx(0.0, abs=1e-3)
+    top = RacingEnv(track=oval_csv, mode="eval", render_mode="rgb_array")
+    top.reset(seed=0)
+    assert top.render().shape == (480, 480, 3)
+    with pytest.raises(ValueError, match="render_mode"):
+        RacingEnv(track=oval_csv, render_mode="human")

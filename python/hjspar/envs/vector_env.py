@@ -35,9 +35,10 @@ class RacingVectorEnv(VectorEnv):
     leading axis. Finished sub-envs reset on their next step (Gymnasium's ``NEXT_STEP``
     autoreset): that step ignores their action and returns the first observation of the new
     episode with reward 0. ``num_threads`` caps the OpenMP threads the cars are spread over
-    (default: OpenMP's, i.e. ``OMP_NUM_THREADS`` or every core). ``infos`` holds one array per key (``lx``, ``cost``, ``corners_off``,
-    ``violation``, ``progress_m``, ``s``, ``lateral``, ``laps_completed``, ``steps``, ``state``
-    (num_envs, 4) = [x, y, v, psi], ``termination`` (strings) and ``autoreset``).
+    (default: OpenMP's, i.e. ``OMP_NUM_THREADS`` or every core). ``infos`` holds one array per
+    key (``lx``, ``cost``, ``corners_off``, ``violation``, ``progress_m``, ``s``, ``lateral``,
+    ``laps_completed``, ``steps``, ``state`` (num_envs, 4) = [x, y, v, psi], ``termination``
+    (strings) and ``autoreset``).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
