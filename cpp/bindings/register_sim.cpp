@@ -204,6 +204,54 @@ void bind_camera(py::module_& m) {
           "RGB frame (height, width, 3) uint8, or (rgb, material ids) with segmentation=True");
 }
 
+// The results of a batch step as one dict of NumPy arrays (rewards, flags and info fields).
+py::dict batch_results(const VectorRace& v, const std::vector<StepResult>& results, const bool* autoreset) {
+  const auto n = static_cast<py::ssize_t>(results.size());
+  CArray<double> reward(n), lx(n), cost(n), progress(n), s(n), lateral(n), state({n, static_cast<py::ssize_t>(4)});
+  CArray<bool> terminated(n), truncated(n), violation(n), reset(n);
+  CArray<std::int32_t> corners(n), laps(n), steps(n);
+  py::list reasons;
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const StepResult& r = results[static_cast<std::size_t>(i)];
+    reward.mutable_at(i) = r.reward;
+    terminated.mutable_at(i) = r.terminated;
+    truncated.mutable_at(i) = r.truncated;
+    lx.mutable_at(i) = r.lx;
+    cost.mutable_at(i) = r.cost;
+    corners.mutable_at(i) = r.corners_off;
+    violation.mutable_at(i) = r.violation;
+    progress.mutable_at(i) = r.progress_m;
+    s.mutable_at(i) = r.s;
+    lateral.mutable_at(i) = r.lateral;
+    laps.mutable_at(i) = r.laps_completed;
+    steps.mutable_at(i) = r.steps;
+    reset.mutable_at(i) = autoreset ? autoreset[i] : false;
+    const CarState& c = v.race(static_cast<int>(i)).car().state();
+    state.mutable_at(i, 0) = c.x;
+    state.mutable_at(i, 1) = c.y;
+    state.mutable_at(i, 2) = c.speed();
+    state.mutable_at(i, 3) = c.psi;
+    reasons.append(to_string(r.reason));
+  }
+  py::dict d;
+  d["reward"] = reward;
+  d["terminated"] = terminated;
+  d["truncated"] = truncated;
+  d["lx"] = lx;
+  d["cost"] = cost;
+  d["corners_off"] = corners;
+  d["violation"] = violation;
+  d["progress_m"] = progress;
+  d["s"] = s;
+  d["lateral"] = lateral;
+  d["laps_completed"] = laps;
+  d["steps"] = steps;
+  d["state"] = state;
+  d["termination"] = reasons;
+  d["autoreset"] = reset;
+  return d;
+}
+
 void bind_race(py::module_& m) {
   py::enum_<Termination>(m, "Termination")
       .value("none", Termination::kNone)
@@ -320,9 +368,9 @@ void bind_race(py::module_& m) {
               py::gil_scoped_release release;
               v.reset(s, results.data());
             }
-            return results;
+            return batch_results(v, results, nullptr);
           },
-          "seeds"_a)
+          "seeds"_a, "Resets every race; returns a dict of arrays (as step)")
       .def(
           "step",
           [](VectorRace& v, const py::array_t<double, py::array::c_style | py::array::forcecast>& actions) {
@@ -335,11 +383,11 @@ void bind_race(py::module_& m) {
               py::gil_scoped_release release;
               v.step(a, results.data(), autoreset.get());
             }
-            CArray<bool> flags(static_cast<py::ssize_t>(v.size()));
-            std::copy(autoreset.get(), autoreset.get() + v.size(), flags.mutable_data());
-            return py::make_tuple(results, flags);
+            return batch_results(v, results, autoreset.get());
           },
-          "actions"_a, "Steps every race; returns (results, autoreset flags)")
+          "actions"_a,
+          "Steps every race; returns a dict of arrays: reward, terminated, truncated, lx, cost, corners_off, "
+          "violation, progress_m, s, lateral, laps_completed, steps, state (N, 4), termination, autoreset")
       .def(
           "observe",
           [](const VectorRace& v, py::array images, py::array speeds, py::array states) {

@@ -15,18 +15,6 @@ from hjspar.envs.racing_env import L2R_STATE_SIZE, action_space, observation_spa
 
 __all__ = ["RacingVectorEnv"]
 
-_INFO_FIELDS = (
-    "lx",
-    "cost",
-    "corners_off",
-    "violation",
-    "progress_m",
-    "s",
-    "lateral",
-    "laps_completed",
-    "steps",
-)
-
 
 class RacingVectorEnv(VectorEnv):
     """``num_envs`` independent copies of :class:`RacingEnv` on one track, stepped in C++.
@@ -90,8 +78,8 @@ class RacingVectorEnv(VectorEnv):
             seeds = np.array([r.integers(0, 2**63 - 1) for r in rngs], dtype=np.uint64)
         else:
             seeds = self.np_random.integers(0, 2**63 - 1, size=self.num_envs).astype(np.uint64)
-        results = self._races.reset(seeds)
-        return self._observe(), self._infos(results, np.zeros(self.num_envs, dtype=bool))
+        batch = self._races.reset(seeds)
+        return self._observe(), self._infos(batch)
 
     def step(
         self, actions: np.ndarray
@@ -99,11 +87,13 @@ class RacingVectorEnv(VectorEnv):
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
-        results, autoreset = self._races.step(a)
-        rewards = np.array([r.reward for r in results])
-        terminated = np.array([r.terminated for r in results])
-        truncated = np.array([r.truncated for r in results])
-        return self._observe(), rewards, terminated, truncated, self._infos(results, autoreset)
+        batch = self._races.step(a)
+        rewards, terminated, truncated = (
+            batch.pop("reward"),
+            batch.pop("terminated"),
+            batch.pop("truncated"),
+        )
+        return self._observe(), rewards, terminated, truncated, self._infos(batch)
 
     def _observe(self) -> dict[str, np.ndarray]:
         images = np.empty(self._image_shape, dtype=np.uint8)
@@ -112,12 +102,9 @@ class RacingVectorEnv(VectorEnv):
         self._races.observe(images, speeds, states)
         return {"image": images, "speed": speeds, "state": states}
 
-    def _infos(self, results: list[Any], autoreset: np.ndarray) -> dict[str, Any]:
-        infos: dict[str, Any] = {
-            name: np.array([getattr(r, name) for r in results]) for name in _INFO_FIELDS
-        }
-        cars = [self._races.race(i).car.state for i in range(self.num_envs)]
-        infos["state"] = np.array([[c.x, c.y, c.speed, c.psi] for c in cars])
-        infos["termination"] = np.array([r.reason for r in results])
-        infos["autoreset"] = autoreset
-        return infos
+    @staticmethod
+    def _infos(batch: dict[str, Any]) -> dict[str, Any]:
+        for key in ("reward", "terminated", "truncated"):
+            batch.pop(key, None)
+        batch["termination"] = np.array(batch["termination"])
+        return batch
