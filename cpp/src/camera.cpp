@@ -244,16 +244,19 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
     };
     Line line, sub[4];
     bool anti_alias = false;
+    int subsamples = 1;
     const std::uint8_t* row_haze = nullptr;
     if (v >= first_ground_row_) {
       const double t = row_forward_[v - first_ground_row_];
       line = line_at(t);
       row_haze = haze + static_cast<std::size_t>(v - first_ground_row_) * w;
       anti_alias = t > options_.antialias_distance;
-      if (anti_alias) {  // 4 sub-rows across the pixel's depth footprint
+      if (anti_alias) {  // sub-rows across the pixel's depth footprint: 2, or 4 where it is long
         const double hf = options_.mount_height * focal_;
-        for (int k = 0; k < 4; ++k) sub[k] = line_at(hf / (v - 0.375 + 0.25 * k - centre_row_));
-        line = sub[2];  // the pixel's own sample (class, segmentation) is one of the four
+        subsamples = t > 2.5 * options_.antialias_distance ? 4 : 2;
+        for (int k = 0; k < subsamples; ++k)
+          sub[k] = line_at(hf / (v - 0.5 + (k + 0.5) / subsamples - centre_row_));
+        line = sub[subsamples / 2];  // the pixel's own sample (class, segmentation) is one of them
       }
     }
     auto lookup = [&](const Line& l, int u) {
@@ -267,13 +270,14 @@ void Camera::render(const TrackScene& scene, double x, double y, double psi, std
       const std::uint32_t* pal = palette + row_haze[u] * 256;
       if (!anti_alias) return pal[code];
       std::uint32_t r = 0, g = 0, b = 0;
-      for (int k = 0; k < 4; ++k) {
-        const std::uint32_t q = pal[k == 2 ? code : lookup(sub[k], u)];
+      for (int k = 0; k < subsamples; ++k) {
+        const std::uint32_t q = pal[k == subsamples / 2 ? code : lookup(sub[k], u)];
         r += q & 255;
         g += (q >> 8) & 255;
         b += (q >> 16) & 255;
       }
-      return ((r + 2) / 4) | (((g + 2) / 4) << 8) | (((b + 2) / 4) << 16);
+      const std::uint32_t half = subsamples / 2;
+      return ((r + half) / subsamples) | (((g + half) / subsamples) << 8) | (((b + half) / subsamples) << 16);
     };
     if (v >= max_foot) {  // ground only: the tight loop
       for (int u = 0; u < w; ++u) {

@@ -2,8 +2,9 @@
 // 90 deg horizontal field of view, 192 x 144 by default).
 //
 // Rendering projects the ground plane: every pixel below the horizon sees one ground point, whose
-// offset in the car's frame is fixed, so it is precomputed; a frame then costs one rotation and
-// one TrackScene lookup per ground pixel. Walls are vertical surfaces: each image column is a
+// offset in the car's frame is fixed, so it is precomputed; a frame then costs one TrackScene
+// lookup per ground pixel (2 or 4 on rows seen at a grazing angle, averaged over the pixel's
+// depth footprint so that thin lines along the road do not break up). Walls are vertical surfaces: each image column is a
 // vertical plane through the camera (no pitch or roll), so one sphere-traced ray per column
 // finds the wall distance, and the rows between the wall's foot and top are wall. Distance haze
 // blends everything towards the horizon colour; sky is an overcast gradient.
@@ -24,8 +25,9 @@ struct CameraOptions {
   double mount_height = 0.7;    // m above the ground
   double max_distance = 150.0;  // m: ground and walls beyond this are haze
   double haze_distance = 120.0; // m: haze reaches 63% at this distance
-  // Ground rows beyond this forward distance average 4 samples over their depth footprint, so
-  // edge lines seen at a grazing angle stay continuous (+inf: one sample per pixel).
+  // Ground rows beyond this forward distance average 2 samples over their depth footprint (4
+  // beyond 2.5 times it), so edge lines seen at a grazing angle stay continuous (+inf: one
+  // sample per pixel).
   double antialias_distance = 4.0;
 
   void validate() const;  // throws std::invalid_argument naming the field
