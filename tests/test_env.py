@@ -289,3 +289,24 @@ def test_render_modes_and_segmentation(oval_csv: str) -> None:
     assert top.render().shape == (480, 480, 3)
     with pytest.raises(ValueError, match="render_mode"):
         RacingEnv(track=oval_csv, render_mode="human")
+
+
+def test_episode_video_is_written_as_a_gif(oval_csv: str, tmp_path: Path) -> None:
+    from PIL import Image
+
+    from hjspar.envs.video import save_gif
+
+    env = RacingEnv(
+        track=oval_csv, mode="eval", render_mode="camera", camera_width=64, camera_height=48
+    )
+    env.reset(seed=0, options={"s": 10.0, "speed": 20.0})
+    frames = [env.render()]
+    for _ in range(4):
+        env.step(np.array([0.0, 1.0]))
+        frames.append(env.render())
+    path = tmp_path / "episode.gif"
+    save_gif(frames, path, fps=10)
+    with Image.open(path) as gif:
+        assert gif.n_frames == 5 and gif.size == (64, 48)
+    with pytest.raises(ValueError, match="frames"):
+        save_gif([frames[0], frames[1][:10]], tmp_path / "bad.gif")

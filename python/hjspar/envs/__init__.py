@@ -4,6 +4,7 @@
 - ``hjspar/Racing-v0``: any track, ``gymnasium.make("hjspar/Racing-v0", track=PATH_OR_NAME)``.
 
 Both also build as vector envs stepped in C++: ``gymnasium.make_vec(id, num_envs=N)``.
+``save_gif`` writes an episode's ``render()`` frames as a video.
 """
 
 from __future__ import annotations
@@ -12,8 +13,9 @@ import gymnasium
 
 from hjspar.envs.racing_env import L2R_STATE_SIZE, RacingEnv
 from hjspar.envs.vector_env import RacingVectorEnv
+from hjspar.envs.video import save_gif
 
-__all__ = ["L2R_STATE_SIZE", "RacingEnv", "RacingVectorEnv", "register_envs"]
+__all__ = ["L2R_STATE_SIZE", "RacingEnv", "RacingVectorEnv", "register_envs", "save_gif"]
 
 _IDS = {"hjspar/Thruxton-v0": {"track": "thruxton"}, "hjspar/Racing-v0": {}}
 
