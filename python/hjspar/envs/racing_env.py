@@ -76,8 +76,9 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ## Starting State
     ``mode="train"``: L2R's random spawn: the start line with probability 2/11, else one of 10
     fixed poses along the track (drawn once per track); ``mode="eval"``: the start line. The car
-    starts at rest (``spawn_speed``), heading along the centreline. ``reset(options={"s": s})``
-    spawns at arc length ``s`` instead.
+    starts at rest (``spawn_speed``), heading along the centreline.
+    ``reset(options={"s": s, "speed": v})`` spawns at arc length ``s`` (optionally rolling at
+    ``v`` m/s) instead.
 
     ## Episode End
     Terminated on success (``laps`` laps covered, 1 by default), out of bounds (2 or more of the
