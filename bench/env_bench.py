@@ -34,8 +34,8 @@ def exploration_actions(count: int, seed: int = 0) -> np.ndarray:
     return rng.uniform([-1.0, -0.125], [1.0, 1.0], size=(count, 2)).astype(np.float32)
 
 
-def bench_gym(track: str, actions: np.ndarray) -> tuple[float, int]:
-    env = gymnasium.make("hjspar/Racing-v0", track=track)
+def bench_gym(track: str, actions: np.ndarray, antialias: bool = True) -> tuple[float, int]:
+    env = gymnasium.make("hjspar/Racing-v0", track=track, camera_antialias=antialias)
     env.reset(seed=0)
     episodes = 0
     start = time.thread_time()
@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     actions = exploration_actions(args.steps)
     bench_gym(args.track, actions[:500])  # warm-up: scene raster, caches
     total_s, episodes = min(bench_gym(args.track, actions) for _ in range(args.repeats))
+    plain_s, _ = min(bench_gym(args.track, actions, antialias=False) for _ in range(args.repeats))
     splits = [bench_split(args.track, actions) for _ in range(args.repeats)]
     split = {key: min(s[key] for s in splits) for key in splits[0]}
     per_step_us = 1e6 * total_s / args.steps
@@ -110,6 +111,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "steps": args.steps,
         "episodes": episodes,
         "gym_steps_per_s": args.steps / total_s,
+        "gym_steps_per_s_no_antialias": args.steps / plain_s,
         "per_step_us": per_step_us,
         **split,
         "python_us": python_us,
@@ -128,6 +130,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"  {rate:10.0f} steps/s  ({per_step_us:.1f} us/step; target {TARGET_STEPS_PER_S}: "
         f"x{rate / TARGET_STEPS_PER_S:.2f}); {episodes} episodes"
     )
+    print(f"  without camera antialiasing: {args.steps / plain_s:10.0f} steps/s")
     print(
         f"  split per step: physics {split['physics_us']:.1f} us, "
         f"rendering {split['render_us']:.1f} us, "

@@ -118,3 +118,14 @@ def test_birdseye_draws_the_track_and_the_car(scene: object) -> None:
     assert scene.material_at(60.0, -RADIUS + 3.0) == ASPHALT
     assert scene.material_at(60.0, -RADIUS + HALF_WIDTH - 0.1) == EDGE_LINE
     assert scene.material_at(60.0, -RADIUS + HALF_WIDTH + 5.0) == GRASS
+
+
+def test_antialiasing_only_touches_rows_seen_at_a_grazing_angle(camera: object, scene: object) -> None:
+    options = sim.CameraOptions()
+    options.antialias_distance = float("inf")
+    plain = sim.Camera(options).render(scene, 60.0, -RADIUS + 1.0, 0.05)
+    smooth = camera.render(scene, 60.0, -RADIUS + 1.0, 0.05)
+    # Ground within antialias_distance (4 m) ahead lies below row 71.5 + 0.7 * 96 / 4 = 88.3.
+    np.testing.assert_array_equal(plain[89:], smooth[89:])
+    assert np.any(plain[72:88] != smooth[72:88])
+    np.testing.assert_array_equal(plain[:60], smooth[:60])

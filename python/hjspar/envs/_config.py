@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 from hjspar._native import core
@@ -64,8 +65,11 @@ def race_config(
     return config
 
 
-def camera_options(width: int, height: int) -> Any:
+def camera_options(width: int, height: int, antialias: bool = True) -> Any:
+    """The front camera's options; ``antialias=False`` samples each pixel once (faster)."""
     options = core.sim.CameraOptions()
+    if not antialias:
+        options.antialias_distance = math.inf
     for name, value in (("camera_width", width), ("camera_height", height)):
         if not isinstance(value, int) or isinstance(value, bool):
             raise ValueError(f"{name}: expected an integer, got {value!r}")

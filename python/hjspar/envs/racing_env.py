@@ -102,6 +102,8 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     - ``dynamics``: ``"dynamic"`` (default: single-track with slip tyres, drag, actuator lag) or
       ``"kinematic"`` (exactly the HJ nominal model).
     - ``camera_width``, ``camera_height``: frame size (192 x 144 as SPAR).
+    - ``camera_antialias``: average ground rows seen at a grazing angle over their depth
+      footprint (default; edge lines stay continuous); ``False`` is about 20% faster.
     - ``max_steps``: truncation (50,000).
     - ``segmentation``: add the per-pixel material map to the observation.
     - ``render_mode``: ``"rgb_array"`` (a bird's-eye view around the car) or ``"camera"``.
@@ -122,6 +124,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         dynamics: DynamicsName = "dynamic",
         camera_width: int = 192,
         camera_height: int = 144,
+        camera_antialias: bool = True,
         max_steps: int = 50_000,
         segmentation: bool = False,
         render_mode: str | None = None,
@@ -140,7 +143,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.config = race_config(
             mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task
         )
-        self.camera_options = camera_options(camera_width, camera_height)
+        self.camera_options = camera_options(camera_width, camera_height, camera_antialias)
         self.scene = shared_scene(self.track, scene_options or core.sim.SceneOptions())
         self._race = core.sim.Race(self.track, self.scene, self.config, self.camera_options)
         self._segmentation = bool(segmentation)

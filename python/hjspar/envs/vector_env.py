@@ -39,6 +39,7 @@ class RacingVectorEnv(VectorEnv):
         dynamics: DynamicsName = "dynamic",
         camera_width: int = 192,
         camera_height: int = 144,
+        camera_antialias: bool = True,
         max_steps: int = 50_000,
         num_threads: int | None = None,
         car_params: Any | None = None,
@@ -52,7 +53,7 @@ class RacingVectorEnv(VectorEnv):
         self.config = race_config(
             mode=mode, dynamics=dynamics, max_steps=max_steps, car_params=car_params, task=task
         )
-        self.camera_options = camera_options(camera_width, camera_height)
+        self.camera_options = camera_options(camera_width, camera_height, camera_antialias)
         self.scene = shared_scene(self.track, scene_options or core.sim.SceneOptions())
         self._races = core.sim.VectorRace(
             self.track, self.scene, self.config, self.camera_options, num_envs
