@@ -120,7 +120,7 @@ def test_birdseye_draws_the_track_and_the_car(scene: object) -> None:
     assert scene.material_at(60.0, -RADIUS + HALF_WIDTH + 5.0) == GRASS
 
 
-def test_antialiasing_only_touches_rows_seen_at_a_grazing_angle(camera: object, scene: object) -> None:
+def test_antialiasing_touches_only_grazing_rows(camera: object, scene: object) -> None:
     options = sim.CameraOptions()
     options.antialias_distance = float("inf")
     plain = sim.Camera(options).render(scene, 60.0, -RADIUS + 1.0, 0.05)
