@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -131,6 +132,24 @@ def test_projection_round_trip(twisty: Track) -> None:
     assert np.all(twisty.signed_distance(xy) > 0)
 
 
+def test_projection_finds_the_nearest_centreline_point(twisty: Track) -> None:
+    """Against a brute-force search over centreline samples 2 cm apart: never farther than the
+    best sample, and at the same place along the track."""
+    rng = np.random.default_rng(5)
+    samples_s = np.arange(0, twisty.length, 0.02)
+    samples = twisty.position(samples_s)
+    xy = twisty.position(rng.uniform(0, twisty.length, 400)) + rng.normal(0, 6, (400, 2))
+    proj = twisty.project(xy)
+    found = np.linalg.norm(twisty.position(proj.s) - xy, axis=1)
+    np.testing.assert_allclose(found, np.abs(proj.lateral), atol=1e-9)
+    for k in range(len(xy)):
+        gaps = np.linalg.norm(samples - xy[k], axis=1)
+        best = int(np.argmin(gaps))
+        assert found[k] <= gaps[best] + 1e-9
+        ds = abs(proj.s[k] - samples_s[best])
+        assert min(ds, twisty.length - ds) < 0.05 or found[k] > gaps[best] - 1e-6
+
+
 def test_widths_interpolate_without_overshoot() -> None:
     rows = circle_rows(120)
     rows[::10, 3] = 9.0  # spikes in the left width
@@ -152,7 +171,8 @@ def test_boundaries_sit_at_the_widths(twisty: Track) -> None:
         np.testing.assert_allclose(
             proj.lateral, sign * (widths.left if sign > 0 else widths.right), atol=1e-6
         )
-        np.testing.assert_allclose(twisty.signed_distance(edge), 0.0, atol=2e-3)
+        atol = twisty.distance_tolerance + 1e-9
+        np.testing.assert_allclose(twisty.signed_distance(edge), 0.0, atol=atol)
 
 
 def test_batched_queries_keep_shapes_and_match_single_calls(twisty: Track) -> None:
@@ -166,6 +186,11 @@ def test_batched_queries_keep_shapes_and_match_single_calls(twisty: Track) -> No
     assert proj.s.shape == proj.lateral.shape == proj.heading.shape == (50, 200)
     assert twisty.position(3.0).shape == (2,)
     assert np.ndim(twisty.curvature(3.0)) == 0
+
+
+def test_constructor_points_to_the_factories() -> None:
+    with pytest.raises(TypeError, match="Track.from_csv"):
+        Track("track_data/oval.csv")  # type: ignore[arg-type]
 
 
 def test_bad_query_input_is_rejected(twisty: Track) -> None:
@@ -192,6 +217,13 @@ def test_csv_round_trip_keeps_fingerprint(tmp_path: Path, twisty: Track) -> None
     assert Track.from_points(moved).fingerprint != twisty.fingerprint
 
 
+def test_pickles_for_worker_processes(twisty: Track) -> None:
+    copy = pickle.loads(pickle.dumps(twisty))
+    assert copy.fingerprint == twisty.fingerprint and copy.source == twisty.source
+    xy = twisty.position(np.linspace(0, twisty.length, 50)) + 1.5
+    np.testing.assert_array_equal(copy.signed_distance(xy), twisty.signed_distance(xy))
+
+
 def test_points_are_read_only_and_repr_is_useful(twisty: Track) -> None:
     with pytest.raises(ValueError):
         twisty.points[0, 0] = 1.0
@@ -206,3 +238,14 @@ def test_bundled_tracks_exist_and_load() -> None:
         assert hjspar.tracks.load(name).length > 100
     with pytest.raises(ValueError, match="unknown bundled track"):
         bundled("monza")
+
+
+def test_installed_track_data_is_preferred(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    installed = tmp_path / "site-packages" / "hjspar"
+    (installed / "track_data").mkdir(parents=True)
+    (installed / "track_data" / "thruxton.csv").write_text(bundled("thruxton").read_text())
+    monkeypatch.setattr(hjspar.tracks, "_PACKAGE", installed)
+    assert hjspar.tracks.data_dir() == installed / "track_data"
+    monkeypatch.setattr(hjspar.tracks, "_PACKAGE", tmp_path / "nowhere" / "a" / "hjspar")
+    with pytest.raises(FileNotFoundError, match="track_data folder is missing"):
+        hjspar.tracks.data_dir()

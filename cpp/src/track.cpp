@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <initializer_list>
 #include <limits>
 
 #include "hjspar/closed_curve.hpp"
@@ -22,9 +23,11 @@ constexpr double kMaxClosingGap = 4.0;
 // Coordinates and widths are metres in a local frame; beyond this they are garbage, not a circuit.
 constexpr double kMaxMagnitude = 1e7;
 // The dense polylines: chords at most kMaxStep long, halved (at most kMaxHalvings times) until the
-// curve's quarter points lie within kTolerance of the chord.
+// curve's quarter points lie within kRefineTolerance of the chord. The deviation reported is then
+// measured at the eighth points of every final chord too; the margin of 2 keeps it under 1 mm
+// (the quarter points alone can miss the largest deviation by a few per cent).
 constexpr double kMaxStep = 1.0;
-constexpr double kTolerance = 1e-3;
+constexpr double kRefineTolerance = 0.5e-3;
 constexpr int kMaxHalvings = 20;
 // Bucket edge of the spatial indexes, in median chords.
 constexpr double kCellChords = 8.0;
@@ -66,17 +69,16 @@ class PolylineSampler {
   template <class Curve>
   void refine(const Curve& curve, double s0, const Vec2& p0, double s1, const Vec2& p1, int depth,
               std::vector<PolylineVertex>* out) {
+    const auto off_chord = [&](double u) { return point_segment_distance(curve(s0 + u * (s1 - s0)), p0, p1); };
     const double sm = 0.5 * (s0 + s1);
     const Vec2 pm = curve(sm);
-    const double worst = std::max({point_segment_distance(curve(0.5 * (s0 + sm)), p0, p1),
-                                   point_segment_distance(pm, p0, p1),
-                                   point_segment_distance(curve(0.5 * (sm + s1)), p0, p1)});
-    if (worst > kTolerance && depth < kMaxHalvings) {
+    const double worst = std::max({off_chord(0.25), point_segment_distance(pm, p0, p1), off_chord(0.75)});
+    if (worst > kRefineTolerance && depth < kMaxHalvings) {
       refine(curve, s0, p0, sm, pm, depth + 1, out);
       refine(curve, sm, pm, s1, p1, depth + 1, out);
       return;
     }
-    deviation_ = std::max(deviation_, worst);
+    deviation_ = std::max({deviation_, worst, off_chord(0.125), off_chord(0.375), off_chord(0.625), off_chord(0.875)});
     out->push_back({s0, p0.x, p0.y});
   }
 
@@ -142,8 +144,9 @@ struct Track::Impl {
   void check_spacing() const;
   void build_centreline(std::vector<double>* breaks);
   void check_folds() const;
-  void build_boundaries(const std::vector<double>& breaks);
+  void build_edges(const std::vector<double>& breaks);
   void check_crossings() const;
+  void build_indexes();
 };
 
 void Track::Impl::check_rows() const {
@@ -243,37 +246,36 @@ void Track::Impl::check_folds() const {
   }
 }
 
-void Track::Impl::build_boundaries(const std::vector<double>& breaks) {
+void Track::Impl::build_edges(const std::vector<double>& breaks) {
   PolylineSampler sampler;
   left = sampler.sample([this](double s) { return edge(Side::Left, s); }, breaks, curve.length());
   right = sampler.sample([this](double s) { return edge(Side::Right, s); }, breaks, curve.length());
   tolerance = sampler.deviation();
   left_normals = vertex_normals(left);
   right_normals = vertex_normals(right);
-
-  std::vector<Vec2> from, to;
-  std::vector<double> chords;
-  for (const auto* poly : {&left, &right})
-    for (std::size_t k = 0; k < poly->size(); ++k) {
-      const PolylineVertex &a = (*poly)[k], &b = (*poly)[(k + 1) % poly->size()];
-      from.push_back({a.x, a.y});
-      to.push_back({b.x, b.y});
-      chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
-    }
-  boundary_index = SegmentIndex(from, to, kCellChords * median(chords),
-                               {static_cast<int>(left.size()), static_cast<int>(right.size())});
-
-  from.clear();
-  to.clear();
-  chords.clear();
-  for (std::size_t k = 0; k < centre.size(); ++k) {
-    const PolylineVertex &a = centre[k], &b = centre[(k + 1) % centre.size()];
-    from.push_back({a.x, a.y});
-    to.push_back({b.x, b.y});
-    chords.push_back(std::hypot(b.x - a.x, b.y - a.y));
-  }
-  centre_index = SegmentIndex(from, to, kCellChords * median(chords), {static_cast<int>(centre.size())});
 }
+
+namespace {
+
+// The chords of closed polylines, one after another, and their median length.
+struct Chords {
+  std::vector<Vec2> from, to;
+  double median_length = 0;
+
+  explicit Chords(std::initializer_list<const std::vector<PolylineVertex>*> polylines) {
+    std::vector<double> lengths;
+    for (const auto* poly : polylines)
+      for (std::size_t k = 0; k < poly->size(); ++k) {
+        const PolylineVertex &a = (*poly)[k], &b = (*poly)[(k + 1) % poly->size()];
+        from.push_back({a.x, a.y});
+        to.push_back({b.x, b.y});
+        lengths.push_back(std::hypot(b.x - a.x, b.y - a.y));
+      }
+    median_length = median(lengths);
+  }
+};
+
+}  // namespace
 
 void Track::Impl::check_crossings() const {
   const int n_left = static_cast<int>(left.size()), n_right = static_cast<int>(right.size());
@@ -283,7 +285,8 @@ void Track::Impl::check_crossings() const {
     const int m = i < n_left ? n_left : n_right;
     return j - i == 1 || j - i == m - 1;
   };
-  const auto pairs = boundary_index.crossings(neighbours, 1);
+  const Chords chords{&left, &right};
+  const auto pairs = segment_crossings(chords.from, chords.to, kCellChords * chords.median_length, neighbours, 1);
   if (pairs.empty()) return;
   const auto [i, j] = pairs.front();
   const auto vertex = [&](int id) -> const PolylineVertex& { return id < n_left ? left[id] : right[id - n_left]; };
@@ -300,6 +303,15 @@ void Track::Impl::check_crossings() const {
                    (apart < 4 * wide ? "a corner tighter than the track is wide" : "two parts of the track overlap"));
 }
 
+void Track::Impl::build_indexes() {
+  const Chords edges{&left, &right};
+  boundary_index = SegmentIndex(edges.from, edges.to, kCellChords * edges.median_length,
+                                {static_cast<int>(left.size()), static_cast<int>(right.size())});
+  const Chords middle{&centre};
+  centre_index = SegmentIndex(middle.from, middle.to, kCellChords * middle.median_length,
+                              {static_cast<int>(centre.size())});
+}
+
 Track Track::from_points(const std::vector<TrackPoint>& points, const std::string& source,
                          const std::vector<int>& lines) {
   if (!lines.empty() && lines.size() != points.size())
@@ -313,8 +325,9 @@ Track Track::from_points(const std::vector<TrackPoint>& points, const std::strin
   std::vector<double> breaks;
   impl->build_centreline(&breaks);
   impl->check_folds();
-  impl->build_boundaries(breaks);
+  impl->build_edges(breaks);
   impl->check_crossings();
+  impl->build_indexes();
   Track track;
   track.impl_ = std::move(impl);
   return track;
@@ -344,29 +357,49 @@ TrackProjection Track::project(double x, double y) const {
   const double nan = std::numeric_limits<double>::quiet_NaN();
   const SegmentIndex::Hit hit = m.centre_index.nearest(x, y);
   if (hit.segment < 0) return {nan, nan, nan};
-  // Start from the nearest polyline point and refine with Newton on d/dt |r(t) - p|^2 / 2 = 0,
-  // keeping an iterate only while it gets nearer.
-  const std::size_t k = static_cast<std::size_t>(hit.segment), k1 = (k + 1) % m.centre.size();
-  const double t0 = m.centre_t[k], t1 = k1 == 0 ? m.curve.knots().period() : m.centre_t[k1];
-  double t = t0 + hit.u * (t1 - t0), accepted = t, best = std::numeric_limits<double>::infinity();
-  CurveSample c{};
-  for (int iter = 0; iter < 6; ++iter) {
-    const CurveSample next = m.curve.at_t(t);
-    const double ex = next.x - x, ey = next.y - y, d2 = ex * ex + ey * ey;
-    if (d2 > best) break;
-    best = d2;
-    c = next;
-    accepted = t;
-    const double v2 = c.dx * c.dx + c.dy * c.dy;
-    const double slope = c.dx * ex + c.dy * ey, bend = v2 + c.ddx * ex + c.ddy * ey;
-    if (bend <= 0.25 * v2) break;  // near the centre of curvature: Newton is unreliable there
-    const double step = std::clamp(slope / bend, -(t1 - t0), t1 - t0);
-    if (std::abs(step) <= 1e-12 * (t1 - t0)) break;
-    t -= step;
+  // The foot of the perpendicular is a root of g(t) = r'(t) . (r(t) - p), the derivative of half the
+  // squared distance, near the nearest polyline point. Newton from there, kept inside the bracket
+  // of the polyline's neighbouring chords; bisection takes over where Newton would leave it (near
+  // the centre of curvature, where g is flat). The nearest point evaluated is the answer.
+  const std::size_t n = m.centre.size(), k = static_cast<std::size_t>(hit.segment);
+  const double period = m.curve.knots().period();
+  const auto gap = [&](std::size_t a) {  // parameter step from vertex a to the next one
+    const double d = m.centre_t[(a + 1) % n] - m.centre_t[a];
+    return d > 0 ? d : d + period;
+  };
+  const double t0 = m.centre_t[k];
+  double lo = t0 - gap((k + n - 1) % n), hi = t0 + gap(k) + gap((k + 1) % n);
+  double t = t0 + hit.u * gap(k), best_t = t, best_d2 = std::numeric_limits<double>::infinity();
+  CurveSample best{};
+  bool bracket_checked = false;
+  const auto slope_at = [&](double at) {
+    const CurveSample c = m.curve.at_t(at);
+    return c.dx * (c.x - x) + c.dy * (c.y - y);
+  };
+  for (int iter = 0; iter < 60; ++iter) {
+    const CurveSample c = m.curve.at_t(t);
+    const double ex = c.x - x, ey = c.y - y, d2 = ex * ex + ey * ey;
+    if (d2 < best_d2) {
+      best_d2 = d2;
+      best_t = t;
+      best = c;
+    }
+    const double v2 = c.dx * c.dx + c.dy * c.dy, g = c.dx * ex + c.dy * ey;
+    if (g * g <= 1e-20 * v2 || hi - lo <= 1e-13 * period) break;  // within 1e-10 m along the tangent
+    (g < 0 ? lo : hi) = t;
+    const double bend = v2 + c.ddx * ex + c.ddy * ey;
+    double next = bend > 0 ? t - g / bend : nan;
+    if (!(next > lo && next < hi)) {
+      if (!bracket_checked) {  // bisection needs g < 0 at lo and g > 0 at hi
+        bracket_checked = true;
+        if (!(slope_at(lo) < 0 && slope_at(hi) > 0)) break;
+      }
+      next = 0.5 * (lo + hi);
+    }
+    t = next;
   }
-  const double v = c.speed();
-  const double lateral = (c.dx * (y - c.y) - c.dy * (x - c.x)) / v;
-  return {m.curve.s_of_t(accepted), lateral, c.heading()};
+  const double cross = best.dx * (y - best.y) - best.dy * (x - best.x);
+  return {m.curve.s_of_t(best_t), std::copysign(std::sqrt(best_d2), cross), best.heading()};
 }
 
 double Track::signed_distance(double x, double y) const {

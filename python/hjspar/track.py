@@ -76,6 +76,11 @@ class Track:
     """
 
     def __init__(self, native: core.Track) -> None:
+        if not isinstance(native, core.Track):
+            raise TypeError(
+                "Track: build one with Track.from_csv(path) or Track.from_points(rows), "
+                f"not Track({type(native).__name__})"
+            )
         self._native = native
 
     @classmethod
@@ -180,6 +185,10 @@ class Track:
         lines.extend(",".join(repr(float(v)) for v in row) + "\n" for row in self.points)
         with atomic_write(path, "w") as f:
             f.writelines(lines)
+
+    def __reduce__(self) -> tuple:
+        # Pickled as its rows (worker processes rebuild the geometry, which is deterministic).
+        return (Track.from_points, (np.array(self.points), self.source))
 
     def __repr__(self) -> str:
         widths = self.points[:, 2] + self.points[:, 3]
