@@ -12,5 +12,6 @@ void register_dynamics(py::module_& m);
 void register_solver(py::module_& m);
 void register_track(py::module_& m);
 void register_sim(py::module_& m);
+void register_track_value(py::module_& m);
 
 }  // namespace hjspar::bindings

@@ -95,7 +95,7 @@ class DoubleIntegrator(Dynamics):
 
 @dataclasses.dataclass(frozen=True)
 class DubinsCar(Dynamics):
-    """Constant-speed Dubins car. State (x, y, theta), control (turn rate,), |w| <= max_turn_rate."""
+    """Dubins car at constant speed. State (x, y, theta), control (w,), |w| <= max_turn_rate."""
 
     speed: float = 1.0
     max_turn_rate: float = 1.0

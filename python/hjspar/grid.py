@@ -14,8 +14,8 @@ class Grid:
     """A uniform N-dimensional grid of nodes.
 
     Non-periodic axes hold ``shape[k]`` nodes from ``lo[k]`` to ``hi[k]`` inclusive. Periodic axes
-    (``periodic_dims``) hold ``shape[k]`` nodes from ``lo[k]`` up to, but excluding, ``hi[k]``, which
-    is the same point as ``lo[k]``. Values on the grid are C-ordered arrays of ``shape``.
+    (``periodic_dims``) hold ``shape[k]`` nodes from ``lo[k]`` up to, but excluding, ``hi[k]``,
+    which is the same point as ``lo[k]``. Values on the grid are C-ordered arrays of ``shape``.
     """
 
     def __init__(
@@ -90,7 +90,4 @@ class Grid:
         return hash((self.lo, self.hi, self.shape, self.periodic_dims))
 
     def __repr__(self) -> str:
-        return (
-            f"Grid(lo={self.lo}, hi={self.hi}, shape={self.shape}, "
-            f"periodic_dims={self.periodic_dims})"
-        )
+        return f"Grid(lo={self.lo}, hi={self.hi}, shape={self.shape}, periodic_dims={self.periodic_dims})"

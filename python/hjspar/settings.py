@@ -38,8 +38,11 @@ class SolverSettings:
         avoid: ``"min_with_l"`` applies V <- min(V, l) after each step (the HJI variational
             inequality); ``"min_hamiltonian"`` integrates min(H, 0) instead (hj_reachability's
             backwards_reachable_tube); ``"none"`` solves the plain PDE.
-        convergence_tolerance: when solving to convergence, stop once max |dV|/dtau is below this
-            (value units per second of look-back).
+        convergence_tolerance: when solving to convergence, stop once max |dV|/dtau, measured
+            over the last ``convergence_window`` seconds of look-back, is below this (value units
+            per second). The window lets through the tiny limit cycles that ENO/WENO stencil
+            switching sustains near kinks of V while still catching real drift.
+        convergence_window: seconds of look-back between convergence checks.
         max_horizon: give up converging at this look-back time (seconds).
         dtype: ``"float32"`` (default) or ``"float64"``.
     """
@@ -50,6 +53,7 @@ class SolverSettings:
     cfl: float = 0.75
     avoid: AvoidMode = "min_with_l"
     convergence_tolerance: float = 1e-3
+    convergence_window: float = 0.5
     max_horizon: float = 100.0
     dtype: Literal["float32", "float64"] = "float32"
 
@@ -59,13 +63,17 @@ class SolverSettings:
         if self.time_integrator_order not in (1, 2, 3):
             raise ValueError("SolverSettings.time_integrator_order must be 1, 2 or 3")
         if self.dissipation not in ("global", "local"):
-            raise ValueError(f"SolverSettings.dissipation: expected 'global' or 'local', got {self.dissipation!r}")
+            raise ValueError(
+                f"SolverSettings.dissipation: expected 'global' or 'local', got {self.dissipation!r}"
+            )
         if not (0.0 < self.cfl <= 1.0):
             raise ValueError(f"SolverSettings.cfl must lie in (0, 1], got {self.cfl}")
         if self.avoid not in ("min_with_l", "min_hamiltonian", "none"):
             raise ValueError(f"SolverSettings.avoid: unknown mode {self.avoid!r}")
         if not (self.convergence_tolerance > 0 and math.isfinite(self.convergence_tolerance)):
             raise ValueError("SolverSettings.convergence_tolerance must be positive and finite")
+        if not (self.convergence_window > 0 and math.isfinite(self.convergence_window)):
+            raise ValueError("SolverSettings.convergence_window must be positive and finite")
         if not (self.max_horizon > 0 and math.isfinite(self.max_horizon)):
             raise ValueError("SolverSettings.max_horizon must be positive and finite")
         if self.dtype not in ("float32", "float64"):
@@ -93,6 +101,7 @@ class SolverSettings:
         cfg.cfl = self.cfl
         cfg.avoid = getattr(core.AvoidMode, self.avoid)
         cfg.convergence_tolerance = self.convergence_tolerance
+        cfg.convergence_window = self.convergence_window
         cfg.max_horizon = self.max_horizon
         return cfg
 

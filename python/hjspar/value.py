@@ -112,10 +112,10 @@ def load_value(path: str | os.PathLike[str]) -> Value:
     """Reads a file written by :meth:`Value.save`, checking that it is complete and consistent."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
             meta = json.loads(str(data["metadata"]))
             values = data["values"]
-            times = data["times"] if "times" in data else None
+            times = data.get("times")
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: not a readable hjspar value file ({err})") from err
     if meta.get("format") != VALUE_FORMAT:
