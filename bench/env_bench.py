@@ -34,8 +34,16 @@ def exploration_actions(count: int, seed: int = 0) -> np.ndarray:
     return rng.uniform([-1.0, -0.125], [1.0, 1.0], size=(count, 2)).astype(np.float32)
 
 
-def bench_gym(track: str, actions: np.ndarray, antialias: bool = True) -> tuple[float, int]:
-    env = gymnasium.make("hjspar/Racing-v0", track=track, camera_antialias=antialias)
+def bench_gym(
+    track: str, actions: np.ndarray, antialias: bool = True, size: tuple[int, int] = (192, 144)
+) -> tuple[float, int]:
+    env = gymnasium.make(
+        "hjspar/Racing-v0",
+        track=track,
+        camera_antialias=antialias,
+        camera_width=size[0],
+        camera_height=size[1],
+    )
     env.reset(seed=0)
     episodes = 0
     start = time.thread_time()
@@ -47,8 +55,10 @@ def bench_gym(track: str, actions: np.ndarray, antialias: bool = True) -> tuple[
     return time.thread_time() - start, episodes
 
 
-def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
-    env = gymnasium.make("hjspar/Racing-v0", track=track).unwrapped
+def bench_split(track: str, actions: np.ndarray, size: tuple[int, int] = (192, 144)) -> dict[str, float]:
+    env = gymnasium.make(
+        "hjspar/Racing-v0", track=track, camera_width=size[0], camera_height=size[1]
+    ).unwrapped
     env.reset(seed=0)  # the same seed and resets as bench_gym: the same episodes
     race = env.race
     h, w = env.camera_options.height, env.camera_options.width
@@ -70,9 +80,7 @@ def bench_split(track: str, actions: np.ndarray) -> dict[str, float]:
     return {"physics_us": 1e6 * physics / n, "render_us": 1e6 * render / n}
 
 
-def bench_vector(
-    track: str, actions: np.ndarray, num_envs: int, threads: int
-) -> tuple[float, float]:
+def bench_vector(track: str, actions: np.ndarray, num_envs: int, threads: int) -> tuple[float, float]:
     envs = RacingVectorEnv(num_envs=num_envs, track=track, num_threads=threads)
     envs.reset(seed=0)
     steps = max(1, len(actions) // num_envs)
@@ -99,12 +107,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     plain_s, _ = min(bench_gym(args.track, actions, antialias=False) for _ in range(args.repeats))
     splits = [bench_split(args.track, actions) for _ in range(args.repeats)]
     split = {key: min(s[key] for s in splits) for key in splits[0]}
+    # Python's share, measured with an 8x8 camera so that rendering noise does not swamp it:
+    # the full env minus the bare C++ step and observe, on the same episodes.
+    tiny = (8, 8)
+    tiny_s, _ = min(bench_gym(args.track, actions, size=tiny) for _ in range(args.repeats))
+    tiny_splits = [bench_split(args.track, actions, size=tiny) for _ in range(args.repeats)]
+    tiny_bare_us = min(t["physics_us"] + t["render_us"] for t in tiny_splits)
     per_step_us = 1e6 * total_s / args.steps
-    python_us = per_step_us - split["physics_us"] - split["render_us"]
+    python_us = 1e6 * tiny_s / args.steps - tiny_bare_us
     vector = {
-        threads: max(
-            bench_vector(args.track, actions, args.num_envs, threads) for _ in range(args.repeats)
-        )
+        threads: max(bench_vector(args.track, actions, args.num_envs, threads) for _ in range(args.repeats))
         for threads in (1, 2)
     }
     figures = {
@@ -117,15 +129,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "python_us": python_us,
         "vector_envs": args.num_envs,
         "vector": {
-            f"{t}_threads": {"steps_per_s_wall": w, "steps_per_cpu_s": c}
-            for t, (w, c) in vector.items()
+            f"{t}_threads": {"steps_per_s_wall": w, "steps_per_cpu_s": c} for t, (w, c) in vector.items()
         },
     }
     rate = figures["gym_steps_per_s"]
-    print(
-        f"gymnasium.make('hjspar/Racing-v0', track={args.track!r}), 192x144 camera, "
-        f"{args.steps} steps"
-    )
+    print(f"gymnasium.make('hjspar/Racing-v0', track={args.track!r}), 192x144 camera, {args.steps} steps")
     print(
         f"  {rate:10.0f} steps/s  ({per_step_us:.1f} us/step; target {TARGET_STEPS_PER_S}: "
         f"x{rate / TARGET_STEPS_PER_S:.2f}); {episodes} episodes"
