@@ -284,6 +284,11 @@ def test_render_modes_and_segmentation(oval_csv: str) -> None:
     np.testing.assert_array_equal(env.render(), obs["image"])
     assert set(np.unique(obs["segmentation"])) <= set(range(8))
     assert info["heading_error"] == pytest.approx(0.0, abs=1e-3)
+    obs, *_ = env.step(np.array([0.2, 1.0]))
+    car = env.race.car.state
+    rgb, seg = env.race.camera.render(env.scene, car.x, car.y, car.psi, segmentation=True)
+    np.testing.assert_array_equal(obs["image"], rgb)
+    np.testing.assert_array_equal(obs["segmentation"], seg)
     top = RacingEnv(track=oval_csv, mode="eval", render_mode="rgb_array")
     top.reset(seed=0)
     assert top.render().shape == (480, 480, 3)

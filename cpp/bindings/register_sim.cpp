@@ -321,18 +321,21 @@ void bind_race(py::module_& m) {
           "Writes the observation into the given buffers (uint8 (H, W, 3), float32 (1,), float32 (30,))")
       .def(
           "step_observe",
-          [](Race& race, double steer, double accel, py::array image, py::array speed, py::array state) {
+          [](Race& race, double steer, double accel, py::array image, py::array speed, py::array state,
+             py::object segmentation) {
             const auto h = static_cast<py::ssize_t>(race.camera().options().height);
             const auto w = static_cast<py::ssize_t>(race.camera().options().width);
             std::uint8_t* img = output<std::uint8_t>(image, {h, w, 3}, "image");
             float* spd = output<float>(speed, {1}, "speed");
             float* st = output<float>(state, {Car::kL2RStateSize}, "state");
+            std::uint8_t* seg = optional_output<std::uint8_t>(segmentation, {h, w}, "segmentation");
             py::gil_scoped_release release;
             StepResult r = race.step(steer, accel);
-            race.observe(img, spd, st);
+            race.observe(img, spd, st, seg);
             return r;
           },
-          "steer"_a, "accel"_a, "image"_a, "speed"_a, "state"_a, "step() then observe() in one call")
+          "steer"_a, "accel"_a, "image"_a, "speed"_a, "state"_a, "segmentation"_a = py::none(),
+          "step() then observe() in one call (one render fills image and segmentation)")
       .def_property_readonly("car", &Race::car, py::return_value_policy::reference_internal)
       .def_property_readonly("config", &Race::config)
       .def_property_readonly("lap_times", &Race::lap_times)
@@ -340,6 +343,7 @@ void bind_race(py::module_& m) {
       .def_property_readonly("spawn_arc_lengths", &Race::spawn_arc_lengths)
       .def_property_readonly("footprint", &Race::footprint)
       .def_property_readonly("track", &Race::track)
+      .def_property_readonly("camera", &Race::camera, py::return_value_policy::reference_internal)
       .def_property_readonly("scene", [](const Race& r) { return &r.scene(); }, py::return_value_policy::reference_internal);
 
   py::class_<VectorRace>(m, "VectorRace", "N races on one track stepped together in C++ (OpenMP, GIL released)")

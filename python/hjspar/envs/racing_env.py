@@ -183,10 +183,11 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         image = np.empty(self._image_shape, dtype=np.uint8)
         speed = np.empty(1, dtype=np.float32)
         state = np.empty(L2R_STATE_SIZE, dtype=np.float32)
-        result = self._race.step_observe(steer, accel, image, speed, state)
+        seg = np.empty(self._image_shape[:2], dtype=np.uint8) if self._segmentation else None
+        result = self._race.step_observe(steer, accel, image, speed, state, seg)
         obs = {"image": image, "speed": speed, "state": state}
-        if self._segmentation:
-            obs["segmentation"] = self._segmentation_frame()
+        if seg is not None:
+            obs["segmentation"] = seg
         self._done = result.terminated or result.truncated
         return (
             obs,
@@ -247,16 +248,12 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         image = np.empty(self._image_shape, dtype=np.uint8)
         speed = np.empty(1, dtype=np.float32)
         state = np.empty(L2R_STATE_SIZE, dtype=np.float32)
-        self._race.observe(image, speed, state)
+        seg = np.empty(self._image_shape[:2], dtype=np.uint8) if self._segmentation else None
+        self._race.observe(image, speed, state, seg)
         obs = {"image": image, "speed": speed, "state": state}
-        if self._segmentation:
-            obs["segmentation"] = self._segmentation_frame()
+        if seg is not None:
+            obs["segmentation"] = seg
         return obs
-
-    def _segmentation_frame(self) -> np.ndarray:
-        seg = np.empty(self._image_shape[:2], dtype=np.uint8)
-        self._race.observe(segmentation=seg)
-        return seg
 
     def _info(self, result: Any, l2r_state: np.ndarray) -> dict[str, Any]:
         st = self._race.car.state
