@@ -23,6 +23,10 @@ void require(bool ok, const char* field, const char* expected, double value) {
   }
 }
 
+// A double in [0, 1) from the top 53 bits: the same on every platform (unlike the standard
+// distributions, whose algorithms are implementation-defined).
+double unit_interval(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * 0x1.0p-53; }
+
 // The signed difference a - b of two values on a circle of circumference n, in (-n/2, n/2].
 double circular_difference(double a, double b, double n) {
   double d = std::fmod(a - b, n);
@@ -78,8 +82,7 @@ Race::Race(const Track& track, std::shared_ptr<const TrackScene> scene, const Ra
   if (!scene_) throw std::invalid_argument("Race: scene must not be null");
   index_count_ = std::max(1, static_cast<int>(std::lround(track_.length() / config_.index_spacing)));
   std::mt19937_64 poses(config_.spawn_seed);
-  std::uniform_real_distribution<double> along(0.0, track_.length());
-  for (int i = 0; i < config_.spawn_poses; ++i) spawn_s_.push_back(along(poses));
+  for (int i = 0; i < config_.spawn_poses; ++i) spawn_s_.push_back(unit_interval(poses) * track_.length());
   recent_progress_.assign(config_.stuck_steps, 0);
   reset_at(0.0, config_.spawn_speed);
 }
@@ -97,11 +100,10 @@ StepResult Race::reset(std::uint64_t seed) {
 StepResult Race::respawn() {
   double s = 0.0;
   if (config_.training) {
-    std::uniform_real_distribution<double> coin(0.0, 1.0);
-    const bool start_line = coin(rng_) < config_.start_line_probability;
+    const bool start_line = unit_interval(rng_) < config_.start_line_probability;
     if (!start_line) {
-      std::uniform_int_distribution<int> pick(0, config_.spawn_poses - 1);
-      s = spawn_s_[pick(rng_)];
+      const int pick = std::min(config_.spawn_poses - 1, static_cast<int>(unit_interval(rng_) * config_.spawn_poses));
+      s = spawn_s_[pick];
     }
   }
   return reset_at(s, config_.spawn_speed);
