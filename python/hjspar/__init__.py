@@ -6,7 +6,7 @@ whole-circuit value lookup (``TrackValue``, from ``hjspar-solve``);
 everything above it (the racing env, agents) is built on these pieces.
 """
 
-from hjspar import dynamics, tracks
+from hjspar import dynamics, envs, metrics, tracks  # envs registers the hjspar/ Gymnasium ids
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
 from hjspar.solver import solve
@@ -25,8 +25,10 @@ __all__ = [
     "TrackValue",
     "Value",
     "dynamics",
+    "envs",
     "load_track_value",
     "load_value",
+    "metrics",
     "solve",
     "tracks",
 ]
