@@ -234,6 +234,7 @@ def test_plot_draws_value_slices(oval_value: hjspar.TrackValue, tmp_path: Path) 
 
     path = oval_value.save(tmp_path / "v.hjv")
     out = tmp_path / "slices.png"
-    assert plot.main([str(path), "-o", str(out), "--speed", "10", "--headings", "0,45", "--window", "30"]) == 0
+    args = [str(path), "-o", str(out), "--speed", "10", "--headings", "0,45", "--window", "30"]
+    assert plot.main(args) == 0
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert plot.main([str(path), "-o", str(out), "--headings", ""]) == 2
