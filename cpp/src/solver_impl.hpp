@@ -227,7 +227,7 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
   {
     LineScratch<T, D, W> s(n_pad);
     LineContext<T, D> ctx;
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 32)  // dynamic: a descheduled thread on a shared machine does not stall the rest
     for (int64_t line = 0; line < lines; ++line) {
       make_line<T, D>(g, tab, line, ctx);
       const T* row = in + ctx.offset;
