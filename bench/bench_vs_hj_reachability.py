@@ -53,6 +53,9 @@ class Problem:
     periodic_dims: tuple[int, ...]
     horizon: float
     tolerance: float  # the bound on the interior value difference
+    # How hj_reachability pads non-periodic axes: "extrapolate" is hjspar's linear extrapolation;
+    # hj_reachability's own default, "extrapolate_away_from_zero", differs near the edges.
+    hj_boundary: str = "extrapolate"
 
     @property
     def cells(self) -> int:
@@ -139,6 +142,11 @@ def _peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
+def _cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _solve_hjspar(p: Problem, margin: np.ndarray) -> dict[str, Any]:
     import hjspar
 
@@ -155,12 +163,13 @@ def _solve_hjspar(p: Problem, margin: np.ndarray) -> dict[str, Any]:
         p.preset, dissipation="global", cfl=CFL, avoid="min_hamiltonian", dtype="float32"
     )
     rss_before = _peak_rss_mib()
-    start = time.perf_counter()
+    cpu_start, start = _cpu_seconds(), time.perf_counter()
     value = hjspar.solve(settings, dyn, grid, margin, horizon=p.horizon)
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, _cpu_seconds() - cpu_start
     return {
         "values": value.values,
         "solve_s": seconds,
+        "cpu_s": cpu,
         "compile_s": 0.0,
         "steps": value.info.steps,
         "time_step": value.info.time_step,
@@ -179,7 +188,7 @@ def _solve_hj_reachability(p: Problem, margin: np.ndarray) -> dict[str, Any]:
     boundary = tuple(
         hj.boundary_conditions.periodic
         if k in p.periodic_dims
-        else hj.boundary_conditions.extrapolate
+        else getattr(hj.boundary_conditions, p.hj_boundary)
         for k in range(len(p.shape))
     )
     grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
@@ -209,14 +218,15 @@ def _solve_hj_reachability(p: Problem, margin: np.ndarray) -> dict[str, Any]:
         settings, dyn, grid, jnp.array([0.0, -0.1 * time_step]), initial, progress_bar=False
     ).block_until_ready()
     compile_s = time.perf_counter() - start
-    start = time.perf_counter()
+    cpu_start, start = _cpu_seconds(), time.perf_counter()
     values = hj.solve(
         settings, dyn, grid, jnp.array([0.0, -p.horizon]), initial, progress_bar=False
     ).block_until_ready()
-    seconds = time.perf_counter() - start
+    seconds, cpu = time.perf_counter() - start, _cpu_seconds() - cpu_start
     return {
         "values": np.asarray(values[-1]),
         "solve_s": seconds,
+        "cpu_s": cpu,
         "compile_s": compile_s,
         "steps": math.ceil(p.horizon / time_step - 1e-6),
         "time_step": time_step,
@@ -242,6 +252,7 @@ def run_worker(solver: str, problem_json: str, workdir: Path) -> None:
 @dataclasses.dataclass
 class SolverRun:
     solve_s: float
+    cpu_s: float  # user + system CPU time of the solve, over all threads
     compile_s: float
     steps: int
     time_step: float
@@ -288,6 +299,7 @@ class Comparison:
     max_diff_interior: float
     max_diff_all: float
     grid_offset: float  # largest |hj_reachability node - hjspar node| over the axes
+    load_before: tuple[float, float, float]  # /proc/loadavg as this problem started
 
     @property
     def ratio(self) -> float:
@@ -301,6 +313,7 @@ class Comparison:
         for label, r in (("hjspar", self.hjspar), ("hj_reachability", self.hj)):
             runs[label] = {
                 "solve_s": r.solve_s,
+                "cpu_s": r.cpu_s,
                 "jit_compile_s": r.compile_s,
                 "steps": r.steps,
                 "time_step": r.time_step,
@@ -318,11 +331,13 @@ class Comparison:
             "max_abs_diff_all_cells": self.max_diff_all,
             "grid_offset": self.grid_offset,
             "within_tolerance": self.max_diff_interior <= self.problem.tolerance,
+            "load_average_before": self.load_before,
             **runs,
         }
 
 
 def compare(p: Problem, threads: int) -> Comparison:
+    load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix=f"hjspar_bench_{p.name}_") as tmp:
         workdir = Path(tmp)
         np.save(workdir / "l.npy", failure_margin(p))
@@ -335,14 +350,15 @@ def compare(p: Problem, threads: int) -> Comparison:
     )
     diff = np.abs(ours.values.astype(np.float64) - theirs.values.astype(np.float64))
     return Comparison(
-        p, ours, theirs, float(diff[interior_mask(p)].max()), float(diff.max()), offset
+        p, ours, theirs, float(diff[interior_mask(p)].max()), float(diff.max()), offset, load
     )
 
 
 def _run_line(label: str, c: Comparison, r: SolverRun) -> str:
     cells = c.problem.cells
     line = (
-        f"  {label:16s} {r.solve_s:8.2f} s  {c.ns_per_cell_step(r):7.1f} ns/cell-step  "
+        f"  {label:16s} {r.solve_s:8.2f} s (CPU {r.cpu_s:6.2f} s)  "
+        f"{c.ns_per_cell_step(r):7.1f} ns/cell-step  "
         f"{cells * r.steps / r.solve_s:9.3g} cell-steps/s  "
         f"peak RSS {r.peak_rss_mib:5.0f} MiB ({r.rss_before_mib:.0f} before the solve)"
     )
@@ -385,6 +401,18 @@ def machine_description(threads: int) -> dict[str, Any]:
     }
 
 
+def write_json(path: Path, machine: dict[str, Any], quick: bool, results: list[Comparison]) -> None:
+    from hjspar._atomic import atomic_write
+
+    payload = {
+        "machine": {**machine, "load_average_now": os.getloadavg()},
+        "quick": quick,
+        "results": [c.summary() for c in results],
+    }
+    with atomic_write(path, "w") as f:
+        json.dump(payload, f, indent=2)
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -403,6 +431,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         help="CPUs for each solver (OpenMP threads for hjspar, CPU affinity for both)",
     )
     ap.add_argument("--json", type=Path, metavar="OUT", help="also write the figures as JSON")
+    ap.add_argument(
+        "--hj-boundary",
+        choices=("extrapolate", "extrapolate_away_from_zero"),
+        default="extrapolate",
+        help="hj_reachability's padding of non-periodic axes (default: the same as hjspar's)",
+    )
     ap.add_argument("--worker", choices=("hjspar", "hj"), help=argparse.SUPPRESS)
     ap.add_argument("--problem-json", help=argparse.SUPPRESS)
     ap.add_argument("--workdir", type=Path, help=argparse.SUPPRESS)
@@ -431,21 +465,27 @@ def main(argv: list[str] | None = None) -> int:
         os.sched_setaffinity(0, {int(c) for c in args.cpus.split(",")})
         run_worker(args.worker, args.problem_json, args.workdir)
         return 0
-    chosen = select(problems(args.quick), args.only)
+    chosen = [
+        dataclasses.replace(p, hj_boundary=args.hj_boundary)
+        for p in select(problems(args.quick), args.only)
+    ]
     machine = machine_description(args.threads)
     load = " ".join(f"{x:.2f}" for x in machine["load_average"])
     print(
         f"{machine['date']}  {machine['cpu']}, nproc {machine['nproc']}, {args.threads} "
         f"thread(s) per solver, load average {load}"
     )
+    print(f"hj_reachability pads non-periodic axes with boundary_conditions.{args.hj_boundary}")
     print(
         "peak RSS: ru_maxrss of each solver's own subprocess (interpreter and imports included)\n"
     )
-    results = []
+    results: list[Comparison] = []
     for p in chosen:
         c = compare(p, args.threads)
         print(report(c), flush=True)
         results.append(c)
+        if args.json:  # after every problem, so an interrupted run keeps what it measured
+            write_json(args.json, machine, args.quick, results)
     print(
         f"\n{'problem':18s} {'hjspar s':>9s} {'hj s':>9s} {'ratio':>7s} {'max|dV|':>9s} {'tol':>5s}"
     )
@@ -454,17 +494,6 @@ def main(argv: list[str] | None = None) -> int:
             f"{c.problem.name:18s} {c.hjspar.solve_s:9.2f} {c.hj.solve_s:9.2f} {c.ratio:6.1f}x "
             f"{c.max_diff_interior:9.2e} {c.problem.tolerance:5g}"
         )
-    if args.json:
-        from hjspar._atomic import atomic_write
-
-        machine["load_average_after"] = os.getloadavg()
-        payload = {
-            "machine": machine,
-            "quick": args.quick,
-            "results": [c.summary() for c in results],
-        }
-        with atomic_write(args.json, "w") as f:
-            json.dump(payload, f, indent=2)
     return 0
 
 

@@ -11,13 +11,17 @@
 // each at the presets low (first order + RK1) and very_high (WENO5 + RK3). A cell-step is one
 // grid node advanced by one time step (an RK3 step, three sweeps, counts once).
 //
-// Usage: solver_bench [--quick] [--repeats N] [--only NAME]   (NAME: car4d_low, dubins, ...)
+// Usage: solver_bench [--quick] [--repeats N] [--only NAME] [--threads 1,2]
+//   --quick: smaller grids; --repeats: best of N solves; --only: a problem (car4d_low, ...) or a
+//   model (car4d, dubins); --threads: OpenMP thread counts to time, the first the reference that
+//   the others must reproduce bit for bit (default 1,2).
 // Exit status 1 when the thread counts disagree, 2 on bad arguments.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <fstream>
 #include <functional>
 #include <stdexcept>
@@ -36,11 +40,13 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kHorizon = 2.0;
+constexpr const char* kUsage = "solver_bench [--quick] [--repeats N] [--only NAME] [--threads 1,2]";
 
 struct Options {
   bool quick = false;
   int repeats = 1;
   std::string only;  // a problem name or a model ("car4d", "dubins"); empty: all
+  std::vector<int> threads{1, 2};  // the first is the reference the others must match bit for bit
 };
 
 struct Preset {
@@ -80,19 +86,27 @@ std::string cpu_model() {
 }
 
 struct Timing {
-  double seconds;
+  double seconds;      // wall clock
+  double cpu_seconds;  // CPU time of the process over all threads (OpenMP spin-waits included)
   int64_t steps;
 };
+
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
 
 template <class Dyn>
 Timing time_solve(const Dyn& dyn, const hjspar::Grid& g, const std::vector<float>& l, const hjspar::SolverConfig& cfg,
                   int repeats, std::vector<float>& out) {
-  Timing best{INFINITY, 0};
+  Timing best{INFINITY, INFINITY, 0};
   for (int r = 0; r < repeats; ++r) {
+    const double cpu_start = process_cpu_seconds();
     const auto start = std::chrono::steady_clock::now();
     const hjspar::SolveReport rep = hjspar::solve(dyn, g, l.data(), {kHorizon}, cfg, out.data());
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    best = {std::min(best.seconds, s), rep.steps};
+    if (s < best.seconds) best = {s, process_cpu_seconds() - cpu_start, rep.steps};
   }
   return best;
 }
@@ -109,24 +123,27 @@ bool bench(const std::string& name, const Dyn& dyn, const hjspar::Grid& g, const
   cfg.avoid = hjspar::AvoidMode::MinHamiltonian;
 
   std::vector<float> reference(g.size()), out(g.size());
-  double one_thread_s = 0;
+  double reference_s = 0;
   bool identical = true;
-  for (int threads : {1, 2}) {
+  for (size_t run = 0; run < opt.threads.size(); ++run) {
+    const int threads = opt.threads[run];
 #ifdef _OPENMP
     omp_set_num_threads(threads);
 #endif
-    std::vector<float>& dest = threads == 1 ? reference : out;
+    std::vector<float>& dest = run == 0 ? reference : out;
     const Timing t = time_solve(dyn, g, l, cfg, opt.repeats, dest);
     const double cell_steps = double(g.size()) * double(t.steps);
-    std::printf("%-16s %-12s %4lld steps  %d thread%s %8.3f s  %7.2f ns/cell-step  %9.3g cell-steps/s", name.c_str(),
-                shape_text(g).c_str(), static_cast<long long>(t.steps), threads, threads == 1 ? " " : "s",
-                t.seconds, 1e9 * t.seconds / cell_steps, cell_steps / t.seconds);
-    if (threads == 1) {
-      one_thread_s = t.seconds;
+    std::printf("%-16s %-12s %4lld steps  %d thread%s %8.3f s (CPU %7.3f s)  %7.2f ns/cell-step  %9.3g cell-steps/s",
+                name.c_str(), shape_text(g).c_str(), static_cast<long long>(t.steps), threads,
+                threads == 1 ? " " : "s", t.seconds, t.cpu_seconds, 1e9 * t.seconds / cell_steps,
+                cell_steps / t.seconds);
+    if (run == 0) {
+      reference_s = t.seconds;
     } else {
-      identical = std::memcmp(reference.data(), out.data(), reference.size() * sizeof(float)) == 0;
-      std::printf("  speed-up %.2fx  bit-identical to 1 thread: %s", one_thread_s / t.seconds,
-                  identical ? "yes" : "NO");
+      const bool same = std::memcmp(reference.data(), out.data(), reference.size() * sizeof(float)) == 0;
+      identical = identical && same;
+      std::printf("  speed-up %.2fx  bit-identical to %d thread%s: %s", reference_s / t.seconds, opt.threads[0],
+                  opt.threads[0] == 1 ? "" : "s", same ? "yes" : "NO");
     }
     std::printf("\n");
     std::fflush(stdout);
@@ -138,6 +155,21 @@ bool wanted(const Options& opt, const std::string& model, const std::string& nam
   return opt.only.empty() || opt.only == model || opt.only == name;
 }
 
+int parse_positive(const std::string& flag, const std::string& text) {
+  size_t used = 0;
+  int n = 0;
+  try {
+    n = std::stoi(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || n < 1)
+    throw std::invalid_argument(flag + ": expected a positive integer, got '" + text + "'");
+  return n;
+}
+
+const char* const kNames[] = {"car4d", "dubins", "car4d_low", "car4d_very_high", "dubins_low", "dubins_very_high"};
+
 Options parse(int argc, char** argv) {
   Options opt;
   for (int i = 1; i < argc; ++i) {
@@ -145,13 +177,22 @@ Options parse(int argc, char** argv) {
     if (a == "--quick") {
       opt.quick = true;
     } else if (a == "--repeats" && i + 1 < argc) {
-      opt.repeats = std::stoi(argv[++i]);
-      if (opt.repeats < 1) throw std::invalid_argument("--repeats must be at least 1");
+      opt.repeats = parse_positive("--repeats", argv[++i]);
     } else if (a == "--only" && i + 1 < argc) {
       opt.only = argv[++i];
+      if (std::find(std::begin(kNames), std::end(kNames), opt.only) == std::end(kNames))
+        throw std::invalid_argument("--only: unknown problem '" + opt.only +
+                                    "' (car4d, dubins, car4d_low, car4d_very_high, dubins_low, dubins_very_high)");
+    } else if (a == "--threads" && i + 1 < argc) {
+      opt.threads.clear();
+      std::string list = argv[++i];
+      for (size_t pos = 0; pos <= list.size();) {
+        const size_t comma = std::min(list.find(',', pos), list.size());
+        opt.threads.push_back(parse_positive("--threads", list.substr(pos, comma - pos)));
+        pos = comma + 1;
+      }
     } else {
-      throw std::invalid_argument("unknown argument '" + a +
-                                  "'; usage: solver_bench [--quick] [--repeats N] [--only NAME]");
+      throw std::invalid_argument("unknown argument '" + a + "'; usage: " + kUsage);
     }
   }
   return opt;
@@ -171,7 +212,7 @@ int main(int argc, char** argv) {
   const int procs = omp_get_num_procs();
 #else
   const int procs = 1;
-  std::printf("built without OpenMP: both 'thread counts' run single-threaded\n");
+  std::printf("built without OpenMP: every thread count runs single-threaded\n");
 #endif
   double load[3] = {0, 0, 0};
   if (std::FILE* f = std::fopen("/proc/loadavg", "r")) {
@@ -190,28 +231,21 @@ int main(int argc, char** argv) {
   const hjspar::Grid plane({-3.0, -3.0, -kPi}, {3.0, 3.0, kPi}, {n, n, n}, {false, false, true});
   const hjspar::DubinsCar dubins(1.0, 1.0);
 
-  bool identical = true, ran = false;
+  bool identical = true;
   for (const Preset& p : kPresets) {
     const std::string name = std::string("car4d_") + p.name;
     if (!wanted(opt, "car4d", name)) continue;
     const auto l = sample(road, [](const std::vector<double>& x) { return 6.0 - std::abs(x[1]); });
     identical = bench(name, car, road, l, p, opt) && identical;
-    ran = true;
   }
   for (const Preset& p : kPresets) {
     const std::string name = std::string("dubins_") + p.name;
     if (!wanted(opt, "dubins", name)) continue;
     const auto l = sample(plane, [](const std::vector<double>& x) { return std::hypot(x[0], x[1]) - 1.0; });
     identical = bench(name, dubins, plane, l, p, opt) && identical;
-    ran = true;
-  }
-  if (!ran) {
-    std::fprintf(stderr, "solver_bench: --only %s matches no problem (car4d_low, car4d_very_high, dubins_low, "
-                 "dubins_very_high, car4d, dubins)\n", opt.only.c_str());
-    return 2;
   }
   if (!identical) {
-    std::printf("FAILED: 1 and 2 threads gave different values\n");
+    std::printf("FAILED: the thread counts gave different values\n");
     return 1;
   }
   return 0;
