@@ -1,7 +1,7 @@
 """hjspar against hj_reachability, side by side on identical problems (issue 2, "Speed").
 
 Each problem is solved by both libraries in one run, each solve in a fresh subprocess of its own
-(so its peak resident memory, ru_maxrss, is that solver's alone), with the same grid, the same
+(so its peak resident memory, VmHWM, is that solver's alone), with the same grid, the same
 l (computed once here and handed to both), the same scheme (the accuracy preset), global
 Lax-Friedrichs dissipation, CFL 0.75, float32, linear extrapolation on the non-periodic axes and
 the avoid formulation dV/dtau = min(H, 0) (hj_reachability's backwards_reachable_tube, hjspar's
@@ -139,7 +139,16 @@ def interior_mask(p: Problem) -> np.ndarray:
 
 
 def _peak_rss_mib() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+    """This process's peak resident memory: VmHWM of its own address space.
+
+    Not ru_maxrss: Linux carries the spawning parent's peak into a child's ru_maxrss across
+    fork/vfork + exec, so a child's ru_maxrss reads at least the parent's RSS.
+    """
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0  # kB
+    raise RuntimeError("no VmHWM in /proc/self/status: peak memory needs Linux")
 
 
 def _cpu_seconds() -> float:
@@ -259,11 +268,10 @@ class SolverRun:
     peak_rss_mib: float
     rss_before_mib: float
     library: str
-    values: np.ndarray
     coordinates: list[list[float]] | None = None
 
 
-def launch(solver: str, p: Problem, workdir: Path, threads: int) -> SolverRun:
+def launch(solver: str, p: Problem, workdir: Path, threads: int) -> tuple[SolverRun, np.ndarray]:
     """Runs one solve in a fresh interpreter pinned to ``threads`` CPUs."""
     cpus = sorted(os.sched_getaffinity(0))[:threads]
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "JAX_PLATFORMS": "cpu"}
@@ -288,7 +296,7 @@ def launch(solver: str, p: Problem, workdir: Path, threads: int) -> SolverRun:
             f"{solver} worker for {p.name} failed (exit {proc.returncode}):\n{proc.stderr}"
         )
     result = json.loads((workdir / f"{solver}_result.json").read_text())
-    return SolverRun(values=np.load(workdir / f"{solver}_values.npy"), **result)
+    return SolverRun(**result), np.load(workdir / f"{solver}_values.npy")
 
 
 @dataclasses.dataclass
@@ -341,14 +349,14 @@ def compare(p: Problem, threads: int) -> Comparison:
     with tempfile.TemporaryDirectory(prefix=f"hjspar_bench_{p.name}_") as tmp:
         workdir = Path(tmp)
         np.save(workdir / "l.npy", failure_margin(p))
-        ours = launch("hjspar", p, workdir, threads)
-        theirs = launch("hj", p, workdir, threads)
+        ours, our_values = launch("hjspar", p, workdir, threads)
+        theirs, their_values = launch("hj", p, workdir, threads)
     assert theirs.coordinates is not None
     offset = max(
         float(np.max(np.abs(np.asarray(c) - ref)))
         for c, ref in zip(theirs.coordinates, node_coordinates(p), strict=True)
     )
-    diff = np.abs(ours.values.astype(np.float64) - theirs.values.astype(np.float64))
+    diff = np.abs(our_values.astype(np.float64) - their_values.astype(np.float64))
     return Comparison(
         p, ours, theirs, float(diff[interior_mask(p)].max()), float(diff.max()), offset, load
     )
@@ -360,7 +368,7 @@ def _run_line(label: str, c: Comparison, r: SolverRun) -> str:
         f"  {label:16s} {r.solve_s:8.2f} s (CPU {r.cpu_s:6.2f} s)  "
         f"{c.ns_per_cell_step(r):7.1f} ns/cell-step  "
         f"{cells * r.steps / r.solve_s:9.3g} cell-steps/s  "
-        f"peak RSS {r.peak_rss_mib:5.0f} MiB ({r.rss_before_mib:.0f} before the solve)"
+        f"peak RSS {r.peak_rss_mib:5.0f} MiB ({r.rss_before_mib:.0f} up to the solve)"
     )
     return line + (f"; JIT compile {r.compile_s:.2f} s, excluded" if r.compile_s else "")
 
@@ -476,9 +484,7 @@ def main(argv: list[str] | None = None) -> int:
         f"thread(s) per solver, load average {load}"
     )
     print(f"hj_reachability pads non-periodic axes with boundary_conditions.{args.hj_boundary}")
-    print(
-        "peak RSS: ru_maxrss of each solver's own subprocess (interpreter and imports included)\n"
-    )
+    print("peak RSS: VmHWM of each solver's own subprocess (interpreter and imports included)\n")
     results: list[Comparison] = []
     for p in chosen:
         c = compare(p, args.threads)

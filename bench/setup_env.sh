@@ -28,10 +28,14 @@ if [[ ! -f "$root/README.md" ]]; then
        "development build instead (PYTHONPATH=python, see bench/README.md)." >&2
   exit 1
 fi
-"${pip[@]}" install "$root"
+# HJSPAR_BUILD_PYTHON is set explicitly: CMakeLists.txt defaults it to ${SKBUILD}, which
+# scikit-build-core sets to 2, and option() takes 2 as OFF, so a plain `pip install .` would
+# install hjspar without its compiled core.
+"${pip[@]}" install -C cmake.define.HJSPAR_BUILD_PYTHON=ON "$root"
 
 "$venv/bin/python" - <<'PY'
 import hj_reachability, hjspar, jax
+from hjspar._native import core  # fails loudly if the wheel lacks the compiled core
 print(f"hj_reachability {hj_reachability.__version__}, jax {jax.__version__} on {jax.devices()}, "
       f"hjspar {hjspar.__version__} from {hjspar.__file__}")
 PY
