@@ -103,14 +103,11 @@ def problems(quick: bool) -> list[Problem]:
     return out
 
 
-def node_coordinates(p: Problem) -> list[np.ndarray]:
-    """Node coordinates by hjspar's convention: periodic axes exclude hi, the others include it."""
-    coords = []
-    for k, n in enumerate(p.shape):
-        periodic = k in p.periodic_dims
-        h = (p.hi[k] - p.lo[k]) / (n if periodic else n - 1)
-        coords.append(p.lo[k] + h * np.arange(n, dtype=np.float64))
-    return coords
+def node_coordinates(p: Problem) -> tuple[np.ndarray, ...]:
+    """hjspar's node coordinates (periodic axes exclude hi), to check hj_reachability's against."""
+    import hjspar
+
+    return hjspar.Grid(p.lo, p.hi, p.shape, periodic_dims=p.periodic_dims).coordinate_vectors
 
 
 def failure_margin(p: Problem) -> np.ndarray:
