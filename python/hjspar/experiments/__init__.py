@@ -1,0 +1,1 @@
+"""Experiments that reproduce the SPAR paper's figures and tables (``hjspar-experiment``)."""
