@@ -179,3 +179,51 @@ def test_training_is_deterministic_for_a_seed(
     a = study.train(cfg, double_integrator_evaluation)
     b = study.train(cfg, double_integrator_evaluation)
     assert a.uniform_accuracy == b.uniform_accuracy and a.losses == b.losses
+
+
+def test_cli_writes_the_study_outputs_and_resumes(tmp_path, monkeypatch, capsys) -> None:
+    from hjspar.cli import experiment
+
+    coarse = dataclasses.replace(study.SYSTEMS["double_integrator"], ground_truth_shape=(61, 61))
+    monkeypatch.setitem(study.SYSTEMS, "double_integrator", coarse)
+    argv = [
+        "appendix-a",
+        "-o",
+        str(tmp_path),
+        "--systems",
+        "double_integrator",
+        "--seeds",
+        "2",
+        "--updates",
+        "60",
+        "--workers",
+        "1",
+        "--taus",
+        "1",
+        "--methods",
+        "vanilla,clipped",
+    ]
+    assert experiment.main(argv) == 0
+    for name in (
+        "table.csv",
+        "table.md",
+        "curves.csv",
+        "command.txt",
+        "fig5_double_integrator.png",
+        "fig6.png",
+    ):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert len(list((tmp_path / "runs").glob("*.json"))) == 4
+    table = (tmp_path / "table.csv").read_text().splitlines()
+    assert len(table) == 3 and table[0].startswith("system,tau,double_q,seeds")
+    assert "hjspar-experiment appendix-a -o" in (tmp_path / "command.txt").read_text()
+    capsys.readouterr()
+    assert experiment.main(argv) == 0
+    assert capsys.readouterr().out.count("(stored)") == 4
+
+
+def test_cli_rejects_unknown_systems(tmp_path) -> None:
+    from hjspar.cli import experiment
+
+    with pytest.raises(SystemExit, match="unknown"):
+        experiment.main(["appendix-a", "-o", str(tmp_path), "--systems", "pendulum"])

@@ -90,6 +90,12 @@ def _appendix_a_arguments(parser: argparse.ArgumentParser) -> None:
         default=Path("results/appendix_a"),
         help="output folder (default: results/appendix_a)",
     )
+    parser.add_argument(
+        "--ground-truth",
+        type=Path,
+        default=None,
+        help="folder caching the ground-truth values (default: OUTPUT/ground_truth)",
+    )
     parser.add_argument("--seeds", type=_positive_int, default=5, help="seeds 0..N-1 (default 5)")
     parser.add_argument(
         "--updates",
@@ -115,6 +121,18 @@ def _appendix_a_arguments(parser: argparse.ArgumentParser) -> None:
         default=[1.0, 0.1, 0.01],
         help="target-network rates (default 1,0.1,0.01)",
     )
+    parser.add_argument(
+        "--methods",
+        type=_comma_list(str),
+        default=["vanilla", "clipped"],
+        help="comma-separated: vanilla (DQN), clipped (clipped double-Q); default both",
+    )
+    parser.add_argument(
+        "--gamma-max",
+        type=float,
+        default=0.999,
+        help="the discount schedule's cap (default 0.999, the issue's)",
+    )
 
 
 def _run_appendix_a(args: argparse.Namespace) -> int:
@@ -128,6 +146,11 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     bad_tau = [t for t in args.taus if not 0 < t <= 1]
     if bad_tau or not args.taus:
         raise SystemExit(f"--taus: each must lie in (0, 1], got {args.taus}")
+    methods = {"vanilla": False, "clipped": True}
+    if not args.methods or any(m not in methods for m in args.methods):
+        raise SystemExit(f"--methods: expected vanilla and/or clipped, got {args.methods}")
+    if not 0.9 <= args.gamma_max < 1:
+        raise SystemExit(f"--gamma-max: must lie in [0.9, 1), got {args.gamma_max}")
     out: Path = args.output
     out.mkdir(parents=True, exist_ok=True)
 
@@ -135,7 +158,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     for name in args.systems:
         system = study.SYSTEMS[name]
         t0 = time.time()
-        value = study.load_or_solve_ground_truth(system, out / "ground_truth")
+        value = study.load_or_solve_ground_truth(system, args.ground_truth or out / "ground_truth")
         ground_truth[name] = value
         evaluation[name] = study.make_evaluation_sets(system, value)
         print(
@@ -144,7 +167,14 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    configs = study.study_configs(args.systems, args.taus, range(args.seeds), args.updates)
+    configs = study.study_configs(
+        args.systems,
+        args.taus,
+        range(args.seeds),
+        args.updates,
+        double_q=[methods[m] for m in args.methods],
+        gamma_max=args.gamma_max,
+    )
     count = [0]
 
     def progress(result: study.RunResult, reused: bool) -> None:

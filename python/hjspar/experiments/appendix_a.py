@@ -23,7 +23,6 @@ import dataclasses
 import json
 import math
 import multiprocessing
-import os
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -541,13 +540,17 @@ def study_configs(
     taus: Iterable[float] = (1.0, 0.1, 0.01),
     seeds: Iterable[int] = range(5),
     updates: int = 10_000,
+    double_q: Iterable[bool] = (False, True),
+    **overrides: object,
 ) -> list[RunConfig]:
-    """The issue's grid: tau x {vanilla, clipped double-Q} x seeds per system."""
+    """The issue's grid: tau x {vanilla, clipped double-Q} x seeds per system; ``overrides``
+    sets further :class:`RunConfig` fields on every run."""
+    taus, seeds, double_q = tuple(taus), tuple(seeds), tuple(double_q)
     return [
-        RunConfig(system=s, seed=seed, tau=tau, double_q=dq, updates=updates)
+        RunConfig(system=s, seed=seed, tau=tau, double_q=dq, updates=updates, **overrides)  # type: ignore[arg-type]
         for s in systems
         for tau in taus
-        for dq in (False, True)
+        for dq in double_q
         for seed in seeds
     ]
 
@@ -624,7 +627,3 @@ def run_study(
             for future in concurrent.futures.as_completed(futures):
                 finish(future.result())
     return [results[cfg.run_id] for cfg in configs]
-
-
-def default_workers() -> int:
-    return min(2, os.cpu_count() or 1)
