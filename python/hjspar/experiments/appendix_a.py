@@ -615,8 +615,13 @@ def run_study(
             on_done(result, False)
 
     if workers == 1 or len(todo) <= 1:
-        for cfg in todo:
-            finish(train(cfg, evaluation[cfg.system]))
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # as in the workers: tiny networks, one thread is fastest
+        try:
+            for cfg in todo:
+                finish(train(cfg, evaluation[cfg.system]))
+        finally:
+            torch.set_num_threads(threads)
     else:
         # spawn, not fork: the parent has run OpenMP (the solver) and torch, neither survives fork.
         context = multiprocessing.get_context("spawn")
