@@ -46,23 +46,30 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def provenance(argv: Sequence[str], started: float, extra: dict[str, str] | None = None) -> str:
-    """The exact command, the versions and the machine: the text of ``command.txt``."""
-    import numpy
-    import torch
-
-    import hjspar
-
+def git_commit() -> str:
+    """The checkout's commit, with ``-dirty`` when it has uncommitted changes."""
     try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
+        return subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--abbrev=40"],
             capture_output=True,
             text=True,
             check=True,
             cwd=Path(__file__).resolve().parent,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+        return "unknown"
+
+
+def provenance(
+    argv: Sequence[str], started: float, commit: str, extra: dict[str, str] | None = None
+) -> str:
+    """The exact command, the code (``commit``, taken when the run started), the versions and
+    the machine: the text of ``command.txt``."""
+    import numpy
+    import torch
+
+    import hjspar
+
     lines = {
         "command": shlex.join(["hjspar-experiment", *argv]),
         "started": datetime.datetime.fromtimestamp(started, datetime.timezone.utc).isoformat(),
@@ -139,7 +146,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     from hjspar.experiments import appendix_a as study
     from hjspar.experiments import appendix_a_report as report
 
-    started = time.time()
+    started, commit = time.time(), git_commit()
     unknown = [s for s in args.systems if s not in study.SYSTEMS]
     if unknown or not args.systems:
         raise SystemExit(f"--systems: unknown {unknown}; choose from {','.join(study.SYSTEMS)}")
@@ -209,7 +216,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
         ),
     }
     with atomic_write(out / "command.txt", "w") as f:
-        f.write(provenance(args.argv, started, extra))
+        f.write(provenance(args.argv, started, commit, extra))
     print(report.table_markdown(rows), end="")
     print(f"[appendix-a] wrote {out} in {time.time() - started:.0f} s", flush=True)
     return 0
