@@ -63,13 +63,13 @@ class RunConfig:
             double integrator, [32, 32, 32] for the Dubins car).
         dt: time step of a transition, seconds.
         buffer_size: transitions collected up front by the uniform behaviour policy.
+        activation: of the hidden layers. ReLU (the default; the paper does not say) fits the
+            kinks of the safety value better than tanh: on the double integrator, the tanh
+            network's zero level set stays a smooth oval inside the true safe set.
         gamma_start: discount at update 0.
         gamma_halving_every: 1 - gamma halves after this many updates (Fisac et al.'s schedule).
         gamma_max: the discount never exceeds this.
         eval_every: updates between evaluations (and one before training).
-        activation: of the hidden layers. ReLU (the default; the paper does not say) fits the
-            kinks of the safety value better than tanh: on the double integrator, the tanh
-            network's zero level set stays a smooth oval inside the true safe set.
     """
 
     system: SystemName

@@ -251,7 +251,7 @@ def plot_fig6(results: Sequence[RunResult], path: Path) -> None:
                 updates = np.asarray(runs[0].updates)
                 acc = 100.0 * np.array([getattr(r, field) for r in runs])
                 style = "--" if double_q else "-"
-                label = f"tau={tau:g}, {'clipped double-Q' if double_q else 'vanilla'}"
+                label = runs[0].config.label
                 ax.plot(updates, acc.mean(axis=0), style, color=colours[tau], label=label)
                 ax.fill_between(
                     updates, acc.min(axis=0), acc.max(axis=0), color=colours[tau], alpha=0.12
