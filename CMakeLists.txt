@@ -52,6 +52,12 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     if(HJSPAR_HAS_MARCH_NATIVE)
       target_compile_options(hjspar_core PUBLIC -march=native)
     endif()
+    # 256-bit vectors: the solver's lines are short (tens of nodes), and on AVX-512 machines
+    # 512-bit loops spend more in their remainders than they gain (measured in bench/).
+    check_cxx_compiler_flag(-mprefer-vector-width=256 HJSPAR_HAS_PREFER_256)
+    if(HJSPAR_HAS_PREFER_256)
+      target_compile_options(hjspar_core PUBLIC -mprefer-vector-width=256)
+    endif()
   endif()
 endif()
 

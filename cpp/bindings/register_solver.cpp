@@ -41,7 +41,8 @@ py::tuple solve_typed(const Model& model, const Grid& grid, const CArray<T>& l, 
     callback = [&progress](double tau, double rate) {
       py::gil_scoped_acquire acquire;
       if (PyErr_CheckSignals() != 0) throw py::error_already_set();
-      return progress(tau, rate).template cast<bool>();
+      const py::object keep_going = progress(tau, rate);
+      return keep_going.is_none() || keep_going.template cast<bool>();  // only False cancels
     };
   }
   SolveReport report;

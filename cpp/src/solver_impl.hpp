@@ -28,7 +28,7 @@ namespace hjspar::detail {
 // Line loops run over the line length rounded up to a whole number of SIMD lanes, so no node
 // falls into a scalar remainder loop (lines are short: 36 nodes for a heading axis). The extra
 // lanes compute garbage from the buffers' tail padding and are never written back.
-constexpr int64_t kLanes = 16;
+constexpr int64_t kLanes = 8;
 inline int64_t padded_length(int64_t n) { return (n + kLanes - 1) / kLanes * kLanes; }
 
 // Per-axis coordinate tables (and their cosine and sine) in the solver's precision.

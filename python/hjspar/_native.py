@@ -2,6 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
+# OpenMP threads that spin at barriers burn the cores other processes need, and on a busy machine
+# a second thread then makes a solve slower than one (measured in bench/). Sleeping at barriers
+# costs microseconds per sweep. A value the user set wins; it must be set before the load.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 try:
     from hjspar import _core as core
 except ImportError as err:  # pragma: no cover - exercised only on broken installs
