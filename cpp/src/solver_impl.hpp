@@ -196,7 +196,10 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
     for (int k = 0; k < D; ++k) rate += alpha[k * n_pad + c] * half_diff[k * n_pad + c];
     if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
-    if constexpr (Final && Avoid == AvoidMode::MinWithL) v = std::min(v, l[c]);
+    if constexpr (Final && Avoid == AvoidMode::MinWithL) {
+      const T obstacle = l[c];
+      v = v < obstacle ? v : obstacle;
+    }
     result[c] = v;
   }
   T change = 0;
