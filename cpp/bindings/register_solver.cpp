@@ -146,6 +146,7 @@ void register_solver(py::module_& m) {
       .def_readwrite("avoid", &SolverConfig::avoid)
       .def_readwrite("convergence_tolerance", &SolverConfig::convergence_tolerance)
       .def_readwrite("convergence_window", &SolverConfig::convergence_window)
+      .def_readwrite("convergence_floor", &SolverConfig::convergence_floor)
       .def_readwrite("max_horizon", &SolverConfig::max_horizon);
 
   py::class_<SolveReport>(m, "SolveReport")

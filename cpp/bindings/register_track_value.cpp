@@ -20,7 +20,7 @@ struct OwnedTrackValue {
 };
 
 std::shared_ptr<OwnedTrackValue> make(const Track& track, const py::list& segments, double accel_min,
-                                      double accel_max, double steer_max) {
+                                      double accel_max, double steer_max, double backward_speed_max) {
   auto owned = std::make_shared<OwnedTrackValue>();
   std::vector<ValueSegment> parts;
   for (size_t i = 0; i < segments.size(); ++i) {
@@ -39,7 +39,8 @@ std::shared_ptr<OwnedTrackValue> make(const Track& track, const py::list& segmen
     parts.push_back({grid, t[1].cast<double>(), t[2].cast<double>(), t[3].cast<double>(), t[4].cast<double>(),
                      t[5].cast<double>(), values.data()});
   }
-  owned->value = std::make_unique<TrackValue>(track, std::move(parts), accel_min, accel_max, steer_max);
+  owned->value =
+      std::make_unique<TrackValue>(track, std::move(parts), accel_min, accel_max, steer_max, backward_speed_max);
   return owned;
 }
 
@@ -54,7 +55,7 @@ States check_states(const States& states) {
 void register_track_value(py::module_& m) {
   py::class_<OwnedTrackValue, std::shared_ptr<OwnedTrackValue>>(m, "TrackValue")
       .def(py::init(&make), py::arg("track"), py::arg("segments"), py::arg("accel_min"), py::arg("accel_max"),
-           py::arg("steer_max"))
+           py::arg("steer_max"), py::arg("backward_speed_max"))
       .def(
           "query",
           [](const OwnedTrackValue& self, const States& states) {

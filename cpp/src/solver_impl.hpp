@@ -308,11 +308,15 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
   return max_change;
 }
 
+// max |a - b| over the nodes where a or b is above the floor.
 template <class T>
-T max_abs_difference(const T* a, const T* b, int64_t n) {
+T max_abs_difference(const T* a, const T* b, int64_t n, T floor) {
   T m = 0;
 #pragma omp parallel for simd schedule(static) reduction(max : m)
-  for (int64_t i = 0; i < n; ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  for (int64_t i = 0; i < n; ++i) {
+    const T d = (a[i] > floor || b[i] > floor) ? std::abs(a[i] - b[i]) : T(0);
+    m = m > d ? m : d;
+  }
   return m;
 }
 
@@ -368,7 +372,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
         return report;
       }
       if (converge && tau - snapshot_time >= cfg.convergence_window * (1 - 1e-9)) {
-        report.last_change_rate = double(max_abs_difference(u.data(), snapshot.data(), size)) / (tau - snapshot_time);
+        report.last_change_rate = double(max_abs_difference(u.data(), snapshot.data(), size, T(cfg.convergence_floor))) / (tau - snapshot_time);
         if (report.last_change_rate < cfg.convergence_tolerance) {
           report.reason = StopReason::Converged;
           break;

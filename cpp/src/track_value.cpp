@@ -19,9 +19,9 @@ double wrap_angle(double a) {
 }  // namespace
 
 TrackValue::TrackValue(Track track, std::vector<ValueSegment> segments, double accel_min, double accel_max,
-                       double steer_max)
+                       double steer_max, double backward_speed_max)
     : track_(std::move(track)), segments_(std::move(segments)), accel_min_(accel_min), accel_max_(accel_max),
-      steer_max_(steer_max) {
+      steer_max_(steer_max), backward_speed_max_(backward_speed_max) {
   if (segments_.empty()) throw std::invalid_argument("TrackValue: no segments");
   for (size_t i = 0; i < segments_.size(); ++i) {
     const auto& seg = segments_[i];
@@ -62,8 +62,9 @@ SafetyQuery TrackValue::query(double x, double y, double v, double psi, bool wan
   const double dx = x - seg.origin_x, dy = y - seg.origin_y;
   const double local[4] = {c * dx + s * dy, -s * dx + c * dy, v, wrap_angle(psi - seg.angle)};
   double grad[4];
-  const double value = interpolate<4, float>(seg.grid, seg.values, local, grad);
-  if (std::isnan(value)) {  // outside the segment's grid, or v beyond its speed range
+  const bool fast_backwards = std::abs(local[3]) > M_PI / 2 && v > backward_speed_max_;
+  const double value = fast_backwards ? NAN : interpolate<4, float>(seg.grid, seg.values, local, grad);
+  if (std::isnan(value)) {  // outside the segment's grid, v beyond its speed range, or backwards too fast
     q.value = std::min(track_.signed_distance(x, y), kOffGridValue);
     return q;
   }

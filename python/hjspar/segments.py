@@ -41,13 +41,14 @@ class SolveParams:
     speed_nodes: int = 16
     heading_nodes: int = 24
     core_length: float = 40.0  # target core length in metres (cores split the lap evenly)
-    upstream: float = 6.0  # metres of track before the core on the grid
+    upstream: float = 12.0  # metres of track before the core on the grid (see backward_speed_max)
     overlap: float | None = None  # downstream metres after the core; None: the stopping distance
     lateral_margin: float = 3.0  # metres of grid beyond the track's edges
     accuracy: Accuracy = "low"
     horizon: float | None = None  # look-back seconds; None: solve to convergence
     convergence_tolerance: float = 0.01  # m/s of value change (see SolverSettings)
-    max_horizon: float = 30.0
+    convergence_floor: float = -2.0  # metres: nodes deeper in the failure set do not count
+    max_horizon: float = 12.0  # seconds; a segment still changing then is reported as such
     wheelbase: float = vehicle.WHEELBASE
     accel_bounds: tuple[float, float] = (vehicle.ACCEL_MIN, vehicle.ACCEL_MAX)
     steer_bounds: tuple[float, float] = (-vehicle.MAX_STEER, vehicle.MAX_STEER)
@@ -81,8 +82,17 @@ class SolveParams:
         return SolverSettings.with_accuracy(
             self.accuracy,
             convergence_tolerance=self.convergence_tolerance,
+            convergence_floor=self.convergence_floor,
             max_horizon=self.max_horizon,
         )
+
+    @property
+    def backward_speed_max(self) -> float:
+        """The fastest a car heading against the race direction may go for its value to be
+        answered: its stopping distance must fit in the upstream stretch of the grid. Faster
+        backward states are outside what the grids know (unsafe at lookup), exactly as forward
+        states would be without the downstream overlap."""
+        return math.sqrt(2.0 * abs(self.accel_bounds[0]) * self.upstream)
 
     @property
     def downstream(self) -> float:

@@ -43,6 +43,9 @@ class SolverSettings:
             per second). The window lets through the tiny limit cycles that ENO/WENO stencil
             switching sustains near kinks of V while still catching real drift.
         convergence_window: seconds of look-back between convergence checks.
+        convergence_floor: the convergence test ignores nodes where V stays below this (deep
+            in the failure set values may keep sliding, fed by extrapolated grid edges, without
+            affecting the safe set); ``-inf`` counts every node.
         max_horizon: give up converging at this look-back time (seconds).
         dtype: ``"float32"`` (default) or ``"float64"``.
     """
@@ -54,6 +57,7 @@ class SolverSettings:
     avoid: AvoidMode = "min_with_l"
     convergence_tolerance: float = 1e-3
     convergence_window: float = 0.5
+    convergence_floor: float = -math.inf
     max_horizon: float = 100.0
     dtype: Literal["float32", "float64"] = "float32"
 
@@ -74,6 +78,8 @@ class SolverSettings:
             raise ValueError("SolverSettings.convergence_tolerance must be positive and finite")
         if not (self.convergence_window > 0 and math.isfinite(self.convergence_window)):
             raise ValueError("SolverSettings.convergence_window must be positive and finite")
+        if math.isnan(self.convergence_floor):
+            raise ValueError("SolverSettings.convergence_floor must not be NaN")
         if not (self.max_horizon > 0 and math.isfinite(self.max_horizon)):
             raise ValueError("SolverSettings.max_horizon must be positive and finite")
         if self.dtype not in ("float32", "float64"):
@@ -102,6 +108,7 @@ class SolverSettings:
         cfg.avoid = getattr(core.AvoidMode, self.avoid)
         cfg.convergence_tolerance = self.convergence_tolerance
         cfg.convergence_window = self.convergence_window
+        cfg.convergence_floor = self.convergence_floor
         cfg.max_horizon = self.max_horizon
         return cfg
 

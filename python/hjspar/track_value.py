@@ -11,7 +11,8 @@ Lookup is in C++ (``cpp/include/hjspar/track_value.hpp``): for world states (x, 
 finds the segment whose core holds the state's projection onto the centreline and interpolates
 multilinearly in that segment's frame. States off every grid, or above the grids' top speed, are
 unsafe: their value is ``min(l(x, y), -1)`` (never NaN, never safe) and their control is
-"brake, wheels straight".
+"brake, wheels straight". So are states heading against the race direction faster than
+``SolveParams.backward_speed_max`` (their braking distance would leave the grid upstream).
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ class TrackValue:
             accel_min,
             accel_max,
             params.steer_bounds[1],
+            params.backward_speed_max,
         )
 
     @staticmethod

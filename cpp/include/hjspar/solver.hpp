@@ -3,6 +3,7 @@
 // the HJI variational inequality of the SPAR paper's Eq. 3 integrated backwards in time.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <functional>
 #include <string>
@@ -34,6 +35,10 @@ struct SolverConfig {
   // up near kinks, while still catching any real drift ...
   double convergence_tolerance = 1e-3;
   double convergence_window = 0.5;
+  // ... counting only nodes where V is above this floor (before or after the window). Deep in
+  // the failure set values may keep sliding (extrapolated grid edges feed them) without
+  // affecting the safe set; -inf counts every node.
+  double convergence_floor = -INFINITY;
   // ... or at this look-back time, whichever comes first.
   double max_horizon = 100.0;
 };

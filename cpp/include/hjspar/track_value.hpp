@@ -33,9 +33,13 @@ struct SafetyQuery {
 class TrackValue {
  public:
   // `segments` in order of s_begin, their cores tiling [0, track.length()).
-  TrackValue(Track track, std::vector<ValueSegment> segments, double accel_min, double accel_max, double steer_max);
+  // backward_speed_max: states heading against their segment's direction (|psi_rel| > pi / 2)
+  // faster than this are not covered (their braking would leave the grid upstream): unsafe.
+  TrackValue(Track track, std::vector<ValueSegment> segments, double accel_min, double accel_max, double steer_max,
+             double backward_speed_max);
 
-  // The value given to states no segment covers: min(l(x, y), kOffGridValue), never safe.
+  // The value given to states no segment covers (off every grid, above the top speed, or going
+  // backwards faster than backward_speed_max): min(l(x, y), kOffGridValue), never safe.
   static constexpr double kOffGridValue = -1.0;
 
   SafetyQuery query(double x, double y, double v, double psi, bool want_control) const;
@@ -50,7 +54,7 @@ class TrackValue {
  private:
   Track track_;
   std::vector<ValueSegment> segments_;
-  double accel_min_, accel_max_, steer_max_;
+  double accel_min_, accel_max_, steer_max_, backward_speed_max_;
 };
 
 }  // namespace hjspar
