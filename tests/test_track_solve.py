@@ -179,14 +179,13 @@ def test_interrupted_solve_resumes_with_the_missing_segments(
         np.testing.assert_array_equal(a, b)
 
     other = make_plan(oval, dataclasses.replace(SMALL, speed_nodes=6))
-    (tmp_path / "r2.hjv.partial").mkdir()
-    solve_track_partial_plan = tmp_path / "r2.hjv"
+    elsewhere = tmp_path / "r2.hjv"
     monkeypatch.setattr(ts, "_solve_segment", failing)
     calls.clear()
     with pytest.raises(KeyboardInterrupt):
-        solve_track(plan, solve_track_partial_plan, stream=None)
+        solve_track(plan, elsewhere, stream=None)
     with pytest.raises(ValueError, match="different track or different settings"):
-        solve_track(other, solve_track_partial_plan, stream=None)
+        solve_track(other, elsewhere, stream=None)
 
 
 def test_worker_processes_give_the_same_values(

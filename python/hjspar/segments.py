@@ -153,10 +153,9 @@ class Segment:
 
     def to_local(self, states: np.ndarray) -> np.ndarray:
         """World states (N, 4) -> local (N, 4)."""
-        c, s = math.cos(self.angle), math.sin(self.angle)
-        dx, dy = states[:, 0] - self.origin[0], states[:, 1] - self.origin[1]
         psi = np.mod(states[:, 3] - self.angle + np.pi, 2 * np.pi) - np.pi
-        return np.column_stack([c * dx + s * dy, -s * dx + c * dy, states[:, 2], psi])
+        xy = _to_frame(states[:, :2], self.origin, self.angle)
+        return np.column_stack([xy, states[:, 2], psi])
 
     def world_xy(self, local_xy: np.ndarray) -> np.ndarray:
         c, s = math.cos(self.angle), math.sin(self.angle)
@@ -196,7 +195,11 @@ def _edge_points(track: Track, s: np.ndarray) -> np.ndarray:
     return np.concatenate([left, right])
 
 
-_UNIT_GRID = Grid([0, 0, 0, 0], [1, 1, 1, 1], [2, 2, 2, 4], (3,))  # a placeholder while framing
+def _to_frame(xy: np.ndarray, origin: tuple[float, float], angle: float) -> np.ndarray:
+    """World points (N, 2) in a frame at `origin` whose +x axis has heading `angle`."""
+    c, s = math.cos(angle), math.sin(angle)
+    dx, dy = xy[:, 0] - origin[0], xy[:, 1] - origin[1]
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
 
 
 def plan_segments(track: Track, params: SolveParams) -> list[Segment]:
@@ -215,9 +218,8 @@ def plan_segments(track: Track, params: SolveParams) -> list[Segment]:
             angle = math.atan2(chord[1], chord[0])
         else:  # the stretch closes on itself: fall back to the heading at the core's start
             angle = float(track.heading(np.array([s0]))[0])
-        frame = Segment(i, s0, s1, (float(origin[0]), float(origin[1])), angle, _UNIT_GRID)
-        edges = _edge_points(track, reach)
-        local = frame.to_local(np.column_stack([edges, np.zeros((len(edges), 2))]))[:, :2]
+        origin_xy = (float(origin[0]), float(origin[1]))
+        local = _to_frame(_edge_points(track, reach), origin_xy, angle)
         lo = np.floor((local.min(axis=0) - params.lateral_margin) / h) * h
         hi = np.ceil((local.max(axis=0) + params.lateral_margin) / h) * h
         shape = [int(round((hi[k] - lo[k]) / h)) + 1 for k in range(2)]
@@ -227,7 +229,7 @@ def plan_segments(track: Track, params: SolveParams) -> list[Segment]:
             [shape[0], shape[1], params.speed_nodes, params.heading_nodes],
             periodic_dims=(3,),
         )
-        segments.append(dataclasses.replace(frame, grid=grid))
+        segments.append(Segment(i, s0, s1, origin_xy, angle, grid))
     return segments
 
 
