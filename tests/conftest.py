@@ -5,7 +5,28 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import hjspar
+from hjspar import tracks
+from hjspar.segments import SolveParams
+from hjspar.track_solve import make_plan, solve_track
+
+# A small, fast circuit solve: slow top speed (short stopping distance), 1 m cells.
+SMALL = SolveParams(
+    preset="test", cell_size=1.0, speed_max=16.0, speed_nodes=5, heading_nodes=16, core_length=60.0
+)
+
 
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def oval() -> hjspar.Track:
+    return tracks.load("oval")
+
+
+@pytest.fixture(scope="session")
+def oval_value(oval: hjspar.Track, tmp_path_factory: pytest.TempPathFactory) -> hjspar.TrackValue:
+    """The bundled oval solved at SMALL, shared by the circuit and shield tests."""
+    return solve_track(make_plan(oval, SMALL), tmp_path_factory.mktemp("oval") / "oval.hjv", stream=None)

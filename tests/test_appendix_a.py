@@ -70,9 +70,7 @@ def test_soft_update_moves_the_target_by_tau() -> None:
         torch.testing.assert_close(t, o)
 
 
-def _rk4(
-    dynamics: hjspar.dynamics.Dynamics, x: np.ndarray, u: np.ndarray, dt: float, n: int
-) -> np.ndarray:
+def _rk4(dynamics: hjspar.dynamics.Dynamics, x: np.ndarray, u: np.ndarray, dt: float, n: int) -> np.ndarray:
     h = dt / n
     for _ in range(n):
         k1 = dynamics.f(x, u)
@@ -134,9 +132,7 @@ def test_reduced_run_learns_the_double_integrator_safe_set(
     double_integrator_evaluation: tuple[study.EvaluationSet, study.EvaluationSet],
 ) -> None:
     torch.set_num_threads(1)
-    cfg = study.RunConfig(
-        system="double_integrator", seed=0, updates=3_000, gamma_halving_every=500
-    )
+    cfg = study.RunConfig(system="double_integrator", seed=0, updates=3_000, gamma_halving_every=500)
     result = study.train(cfg, double_integrator_evaluation)
     assert result.updates[0] == 0 and result.updates[-1] == 3_000
     assert result.uniform_accuracy[0] < 0.8  # the untrained network is far off
@@ -165,17 +161,13 @@ def test_study_resumes_from_stored_runs(
     )
     assert seen[4:] == [False] and rerun[0].updates[-1] == 60
     stored = json.loads(study.run_path(tmp_path, longer[0]).read_text())
-    assert stored["config"]["updates"] == 60 and math.isnan(
-        study.RunResult.from_dict(stored).losses[0]
-    )
+    assert stored["config"]["updates"] == 60 and math.isnan(study.RunResult.from_dict(stored).losses[0])
 
 
 def test_training_is_deterministic_for_a_seed(
     double_integrator_evaluation: tuple[study.EvaluationSet, study.EvaluationSet],
 ) -> None:
-    cfg = study.RunConfig(
-        system="double_integrator", seed=4, updates=200, eval_every=100, double_q=True
-    )
+    cfg = study.RunConfig(system="double_integrator", seed=4, updates=200, eval_every=100, double_q=True)
     a = study.train(cfg, double_integrator_evaluation)
     b = study.train(cfg, double_integrator_evaluation)
     assert a.uniform_accuracy == b.uniform_accuracy and a.losses == b.losses

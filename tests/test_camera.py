@@ -61,9 +61,7 @@ def test_centred_car_sees_symmetric_edges(camera: object, scene: object) -> None
     assert abs((95.5 - left) - (right - 95.5)) <= 2
 
 
-def test_lateral_offset_moves_the_near_edge_toward_the_middle(
-    camera: object, scene: object
-) -> None:
+def test_lateral_offset_moves_the_near_edge_toward_the_middle(camera: object, scene: object) -> None:
     _, centred = view(camera, scene)
     _, shifted = view(camera, scene, lateral=3.0)  # 3 m towards the left edge
     left_c, right_c = edge_columns(centred, 76)

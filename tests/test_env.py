@@ -233,9 +233,7 @@ def test_random_actions_never_break_the_env(oval_csv: str) -> None:
 
 
 def test_vector_env_steps_cars_independently_with_next_step_autoreset(oval_csv: str) -> None:
-    envs = gymnasium.make_vec(
-        "hjspar/Racing-v0", num_envs=3, track=oval_csv, mode="eval", max_steps=5
-    )
+    envs = gymnasium.make_vec("hjspar/Racing-v0", num_envs=3, track=oval_csv, mode="eval", max_steps=5)
     assert isinstance(envs, RacingVectorEnv)
     obs, infos = envs.reset(seed=0)
     assert obs["image"].shape == (3, 144, 192, 3)
@@ -266,9 +264,7 @@ def test_vector_env_steps_cars_independently_with_next_step_autoreset(oval_csv: 
 def test_off_track_car_reports_negative_lx(oval_csv: str) -> None:
     env = RacingEnv(track=oval_csv, mode="eval")
     env.reset(seed=0, options={"s": 50.0})
-    assert env.race.footprint[0][1] == pytest.approx(
-        -RADIUS + vehicle.FOOTPRINT_WIDTH / 2, abs=1e-6
-    )
+    assert env.race.footprint[0][1] == pytest.approx(-RADIUS + vehicle.FOOTPRINT_WIDTH / 2, abs=1e-6)
     _, info = env.reset(seed=0, options={"s": 50.0})
     assert info["lx"] == pytest.approx(HALF_WIDTH, abs=1e-3)
 
@@ -301,9 +297,7 @@ def test_episode_video_is_written_as_a_gif(oval_csv: str, tmp_path: Path) -> Non
 
     from hjspar.envs.video import save_gif
 
-    env = RacingEnv(
-        track=oval_csv, mode="eval", render_mode="camera", camera_width=64, camera_height=48
-    )
+    env = RacingEnv(track=oval_csv, mode="eval", render_mode="camera", camera_width=64, camera_height=48)
     env.reset(seed=0, options={"s": 10.0, "speed": 20.0})
     frames = [env.render()]
     for _ in range(4):

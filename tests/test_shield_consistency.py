@@ -7,26 +7,11 @@ SPAR's learned critic exists to close.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import gymnasium
 import numpy as np
-import pytest
 
 import hjspar
 from hjspar import tracks
-from hjspar.segments import SolveParams
-from hjspar.track_solve import make_plan, solve_track
-
-PARAMS = SolveParams(
-    preset="test", cell_size=1.0, speed_max=16.0, speed_nodes=5, heading_nodes=16, core_length=60.0
-)
-
-
-@pytest.fixture(scope="module")
-def oval_value(tmp_path_factory: pytest.TempPathFactory) -> hjspar.TrackValue:
-    out: Path = tmp_path_factory.mktemp("shield") / "oval.hjv"
-    return solve_track(make_plan(tracks.load("oval"), PARAMS), out, stream=None)
 
 
 def shielded_episodes(

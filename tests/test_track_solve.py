@@ -10,34 +10,13 @@ import numpy as np
 import pytest
 
 import hjspar
+from conftest import SMALL
 from hjspar import tracks
 from hjspar.cli import solve as solve_cli
 from hjspar.segments import SolveParams, plan_segments, segment_l, stopping_distance
 from hjspar.track_solve import make_plan, parse_size, solve_track
 from hjspar.track_value import load_track_value
 from hjspar.verify import shielded_nominal_laps
-
-# A small, fast setting: slow top speed (short stopping distance), 1 m cells.
-SMALL = SolveParams(
-    preset="test",
-    cell_size=1.0,
-    speed_max=16.0,
-    speed_nodes=5,
-    heading_nodes=16,
-    core_length=60.0,
-    lateral_margin=3.0,
-)
-
-
-@pytest.fixture(scope="module")
-def oval() -> hjspar.Track:
-    return tracks.load("oval")
-
-
-@pytest.fixture(scope="module")
-def oval_value(oval: hjspar.Track, tmp_path_factory: pytest.TempPathFactory) -> hjspar.TrackValue:
-    out = tmp_path_factory.mktemp("oval") / "oval.hjv"
-    return solve_track(make_plan(oval, SMALL), out, stream=None)
 
 
 def test_plan_cores_tile_the_lap_and_grids_cover_the_overlap(oval: hjspar.Track) -> None:
