@@ -38,7 +38,8 @@ def main() -> None:
     reference = hjspar.solve(fine.settings, fine.dynamics, seg.grid, segment_l(track, seg))
     print(
         f"reference: segment {seg.index} [{seg.s_begin:.0f}, {seg.s_end:.0f}) m, grid {seg.grid.shape}, "
-        f"{seg.grid.size / 1e6:.1f} M cells, {reference.info.stop_reason} at {reference.info.final_time:.2f} s "
+        f"{seg.grid.size / 1e6:.1f} M cells, {reference.info.stop_reason} "
+        f"at {reference.info.final_time:.2f} s "
         f"in {time.perf_counter() - start:.0f} s"
     )
     values = [load_track_value(v) for v in args.values]
