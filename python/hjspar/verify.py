@@ -82,7 +82,8 @@ def shielded_nominal_laps(
         active = alive & ~done
         if not active.any():
             break
-        s_now = states[active]
+        idx = np.flatnonzero(active)
+        s_now = states[idx]
         v_now, _, safe_u = value.query(s_now)
         u = np.column_stack([rng.uniform(-1, 1, len(s_now)), rng.uniform(-0.125, 1, len(s_now))])
         unsafe = v_now < margin
@@ -99,11 +100,9 @@ def shielded_nominal_laps(
             s_now[:, 2] = np.clip(s_now[:, 2], 0.0, value.params.speed_max)
             l_now = track.signed_distance(s_now[:, :2])
             worst = min(worst, float(l_now.min()))
-            idx = np.flatnonzero(active)
             left[idx[l_now < 0]] = True
-        states[active] = s_now
+        states[idx] = s_now
         s_proj = track.project(s_now[:, :2]).s
-        idx = np.flatnonzero(active)
         ds = np.mod(s_proj - last_s[idx] + track.length / 2, track.length) - track.length / 2
         progress[idx] += ds
         last_s[idx] = s_proj
