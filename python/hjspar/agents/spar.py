@@ -1,0 +1,289 @@
+"""SPAR (the paper's Algorithm 1): a performance SAC and a safety actor-critic side by side.
+
+The safety critic Q_S(x, u) estimates the discounted safety value (the worst future signed
+distance to the track edge) and starts from the weights pretrained on the nominal model's HJ
+value (``hjspar-pretrain critic``). Every update it regresses onto the discounted safety Bellman
+target (Fisac et al. 2019)
+
+    y = (1 - gamma) l(x) + gamma min(l(x), Q'_S(x', pi'_S(x')))     (y = l(x) at an episode end)
+
+where l(x) is the signed distance measured before the step, Q'_S and pi'_S the targets, and
+pi'_S(x') stands for Algorithm 1's max over u'. No clipped double-Q by default (Appendix A; a
+switch). The safety actor pi_S follows the deterministic policy gradient through Q_S.
+
+The safety policy intervenes, least-restrictively, when the learned value of the state is below
+the margin, Q_S(x, pi_S(x)) <= eps (Eq. 5, SPAR's release); Algorithm 1's test of the performance
+action, Q_S(x, u) < eps, is ``intervention_test="performance_action"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from hjspar._atomic import atomic_write
+from hjspar.agents.sac import SAC, SACConfig, frozen_copy, make_adam, polyak_update
+from hjspar.nn.features import FeatureExtractor
+from hjspar.nn.networks import DeterministicActor, QNetwork
+from hjspar.training.replay import Batch
+
+CRITIC_FORMAT = "hjspar.safety_critic"
+CRITIC_VERSION = 1
+
+__all__ = [
+    "SPAR",
+    "SPARConfig",
+    "load_safety_critic",
+    "safety_bellman_target",
+    "safety_gamma",
+    "save_safety_critic",
+]
+
+
+def safety_gamma(step: int, total_steps: int, base: float = 0.15, interval: int = 1000) -> float:
+    """SPAR's annealed safety discount gamma_k = 1 - base^(1 + k / K), k = step // interval,
+    K = total_steps // interval (0.85 rising to 0.9775 with base 0.15)."""
+    k_max = max(1, total_steps // interval)
+    k = min(step // interval, k_max)
+    return 1.0 - base ** (1.0 + k / k_max)
+
+
+def safety_bellman_target(
+    l: torch.Tensor, next_value: torch.Tensor, done: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """y = (1 - gamma) l + gamma min(l, V'(x')), and y = l where ``done`` is 1. Never above l."""
+    bootstrapped = (1.0 - gamma) * l + gamma * torch.minimum(l, next_value)
+    return torch.where(done > 0.5, l, bootstrapped)
+
+
+@dataclasses.dataclass
+class SPARConfig:
+    """SPAR's hyperparameters (defaults: the paper and its release, shared/L2R_TASK.md).
+
+    Attributes:
+        sac: the performance learner's SAC settings.
+        safety_lr: Adam learning rate of the safety actor and critic.
+        safety_tau: Polyak step of the safety targets (0.05: ten times the performance critic's).
+        margin: eps of the intervention test, metres of safety value.
+        intervention_test: ``"safety_action"`` (Q_S(x, pi_S(x)) <= eps, the release) or
+            ``"performance_action"`` (Q_S(x, u) < eps, Algorithm 1 as printed).
+        gamma_schedule: ``"annealed"`` (gamma_k above) or ``"fixed"`` (``fixed_gamma``).
+        gamma_base, gamma_interval: the schedule's base (0.15) and step (1,000 env steps).
+        fixed_gamma: the safety discount with ``gamma_schedule="fixed"``.
+        clipped_double_q: twin safety critics, the target the min of both (Appendix A: off).
+        use_target_actor: pi'_S(x') from the safety actor's target (Algorithm 1) or pi_S itself.
+    """
+
+    sac: SACConfig = dataclasses.field(default_factory=SACConfig)
+    safety_lr: float = 3e-3
+    safety_tau: float = 0.05
+    margin: float = 3.0
+    intervention_test: Literal["safety_action", "performance_action"] = "safety_action"
+    gamma_schedule: Literal["annealed", "fixed"] = "annealed"
+    gamma_base: float = 0.15
+    gamma_interval: int = 1000
+    fixed_gamma: float = 0.9775
+    clipped_double_q: bool = False
+    use_target_actor: bool = True
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sac, Mapping):
+            self.sac = SACConfig(**self.sac)
+        if self.intervention_test not in ("safety_action", "performance_action"):
+            raise ValueError(
+                "intervention_test: expected 'safety_action' or 'performance_action', "
+                f"got {self.intervention_test!r}"
+            )
+        if self.gamma_schedule not in ("annealed", "fixed"):
+            raise ValueError(f"gamma_schedule: expected 'annealed' or 'fixed', got {self.gamma_schedule!r}")
+        if not 0 < self.safety_tau <= 1:
+            raise ValueError(f"safety_tau: expected in (0, 1], got {self.safety_tau}")
+        if not 0 < self.gamma_base < 1 or not 0 <= self.fixed_gamma < 1:
+            raise ValueError("gamma_base and fixed_gamma: expected in (0, 1)")
+
+
+def save_safety_critic(
+    critic: QNetwork, actor: DeterministicActor | None, path: str | os.PathLike[str], info: Mapping[str, Any]
+) -> Path:
+    """Writes pretrained safety networks (``hjspar-pretrain critic``), atomically."""
+    payload = {
+        "format": CRITIC_FORMAT,
+        "version": CRITIC_VERSION,
+        "critic": {k: v.detach().cpu() for k, v in critic.state_dict().items()},
+        "actor": None if actor is None else {k: v.detach().cpu() for k, v in actor.state_dict().items()},
+        "info": dict(info),
+    }
+    with atomic_write(path) as f:
+        torch.save(payload, f)
+    return Path(path)
+
+
+def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Reads a file of :func:`save_safety_critic`: keys ``critic``, ``actor`` (or None), ``info``."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError) as err:
+        raise ValueError(f"{path}: not a readable safety critic file ({err})") from err
+    if not isinstance(payload, dict) or payload.get("format") != CRITIC_FORMAT:
+        raise ValueError(f"{path}: not an hjspar safety critic file (expected format {CRITIC_FORMAT!r})")
+    return payload
+
+
+class SPAR:
+    """Algorithm 1: ``decide`` picks the applied action, ``update`` trains both actor-critics."""
+
+    def __init__(
+        self,
+        config: SPARConfig | None = None,
+        features: FeatureExtractor | None = None,
+        device: torch.device | str = "cpu",
+        total_steps: int = 250_000,
+    ) -> None:
+        self.config = config or SPARConfig()
+        self.features = features
+        self.device = torch.device(device)
+        self.total_steps = total_steps
+        self.performance = SAC(self.config.sac, features, self.device)
+        self.safety_actor = DeterministicActor().to(self.device)
+        self.safety_critics = [
+            QNetwork().to(self.device) for _ in range(2 if self.config.clipped_double_q else 1)
+        ]
+        self.safety_actor_target = frozen_copy(self.safety_actor)
+        self.safety_critic_targets = [frozen_copy(q) for q in self.safety_critics]
+        lr = self.config.safety_lr
+        self.safety_actor_optimizer = make_adam(self.safety_actor.parameters(), lr)
+        self.safety_critic_optimizer = make_adam([p for q in self.safety_critics for p in q.parameters()], lr)
+
+    @property
+    def safety_critic(self) -> QNetwork:
+        return self.safety_critics[0]
+
+    def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
+        """Warm start: the pretrained critic (and safety actor, if saved) into online and target."""
+        payload = load_safety_critic(path)
+        for q, target in zip(self.safety_critics, self.safety_critic_targets, strict=True):
+            q.load_state_dict(payload["critic"])
+            target.load_state_dict(payload["critic"])
+        if payload["actor"] is not None:
+            self.safety_actor.load_state_dict(payload["actor"])
+            self.safety_actor_target.load_state_dict(payload["actor"])
+        return payload["info"]
+
+    def gamma(self, step: int) -> float:
+        cfg = self.config
+        if cfg.gamma_schedule == "fixed":
+            return cfg.fixed_gamma
+        return safety_gamma(step, self.total_steps, cfg.gamma_base, cfg.gamma_interval)
+
+    # --- acting ---------------------------------------------------------------------------------
+
+    @torch.no_grad()
+    def safety_value(self, obs: np.ndarray) -> tuple[float, np.ndarray]:
+        """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector: the learned V_S and safe action."""
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
+        safe = self.safety_actor(x)
+        return float(self.safety_critic(x, safe)[0]), safe[0].cpu().numpy()
+
+    @torch.no_grad()
+    def decide(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, bool, float]:
+        """(applied action, intervened, learned V_S(x)) for the performance ``action`` at ``obs``."""
+        value, safe = self.safety_value(obs)
+        if self.config.intervention_test == "safety_action":
+            unsafe = value <= self.config.margin
+        else:
+            x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
+            u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
+            unsafe = float(self.safety_critic(x, u)[0]) < self.config.margin
+        applied = safe.astype(np.float32) if unsafe else np.asarray(action, dtype=np.float32)
+        return applied, bool(unsafe), value
+
+    def act_features(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        applied, _, _ = self.decide(obs, self.performance.act_features(obs, deterministic))
+        return applied
+
+    def act(
+        self, observation: Mapping[str, Any], info: Mapping[str, Any], deterministic: bool = False
+    ) -> np.ndarray:
+        """hjspar's agent protocol: the shielded action for the env's observation dict."""
+        if self.features is None:
+            raise ValueError("act: this SPAR agent has no feature extractor (pass features=...)")
+        return self.act_features(self.features.observation(observation), deterministic)
+
+    # --- learning -------------------------------------------------------------------------------
+
+    def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
+        with torch.no_grad():
+            actor = self.safety_actor_target if self.config.use_target_actor else self.safety_actor
+            next_action = actor(batch.next_obs)
+            next_values = [q(batch.next_obs, next_action) for q in self.safety_critic_targets]
+            next_value = torch.stack(next_values).min(0).values
+            return safety_bellman_target(batch.l, next_value, batch.done, gamma)
+
+    def update_safety(self, batch: Batch, step: int) -> dict[str, float]:
+        """One step of the safety critic, one of the safety actor, then their targets."""
+        gamma = self.gamma(step)
+        target = self.safety_target(batch, gamma)
+        values = [q(batch.obs, batch.action) for q in self.safety_critics]
+        critic_loss = sum(F.mse_loss(v, target) for v in values)
+        self.safety_critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.safety_critic_optimizer.step()
+
+        critic_params = [p for q in self.safety_critics for p in q.parameters()]
+        for p in critic_params:
+            p.requires_grad_(False)  # the policy gradient flows into the safety actor only
+        actor_loss = -self.safety_critic(batch.obs, self.safety_actor(batch.obs)).mean()
+        self.safety_actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.safety_actor_optimizer.step()
+        for p in critic_params:
+            p.requires_grad_(True)
+
+        tau = self.config.safety_tau
+        for q, target_q in zip(self.safety_critics, self.safety_critic_targets, strict=True):
+            polyak_update(q, target_q, tau)
+        polyak_update(self.safety_actor, self.safety_actor_target, tau)
+        return {
+            "safety_critic_loss": critic_loss.item(),
+            "safety_actor_loss": actor_loss.item(),
+            "safety_q_values": values[0].detach().mean().item(),
+            "safety_target": target.mean().item(),
+            "safety_gamma": gamma,
+        }
+
+    def update(self, batch: Batch, step: int) -> dict[str, float]:
+        """Algorithm 1's inner loop on one minibatch: performance SAC, then the safety pair."""
+        losses = self.performance.update(batch)
+        losses.update(self.update_safety(batch, step))
+        return losses
+
+    # --- checkpoints ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "performance": self.performance.state_dict(),
+            "safety_actor": self.safety_actor.state_dict(),
+            "safety_actor_target": self.safety_actor_target.state_dict(),
+            "safety_critics": [q.state_dict() for q in self.safety_critics],
+            "safety_critic_targets": [q.state_dict() for q in self.safety_critic_targets],
+            "safety_actor_optimizer": self.safety_actor_optimizer.state_dict(),
+            "safety_critic_optimizer": self.safety_critic_optimizer.state_dict(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.performance.load_state_dict(state["performance"])
+        self.safety_actor.load_state_dict(state["safety_actor"])
+        self.safety_actor_target.load_state_dict(state["safety_actor_target"])
+        for q, s in zip(self.safety_critics, state["safety_critics"], strict=True):
+            q.load_state_dict(s)
+        for q, s in zip(self.safety_critic_targets, state["safety_critic_targets"], strict=True):
+            q.load_state_dict(s)
+        self.safety_actor_optimizer.load_state_dict(state["safety_actor_optimizer"])
+        self.safety_critic_optimizer.load_state_dict(state["safety_critic_optimizer"])

@@ -1,0 +1,118 @@
+"""``hjspar-train``: train SAC, SafeSAC or SPAR on a circuit.
+
+    hjspar-train --agent sac|safesac|spar [--track PATH] [--value OUT] [--vae vae.pt]
+                 [--critic critic.pt] [--steps N] [--seed S] -o RUNDIR [--resume]
+
+RUNDIR gets ``config.json``, ``eval.csv`` (one deterministic lap from the start line every
+``--eval-interval`` steps: ECP, AATS, interventions/km, violations/km and the other L2R metrics),
+``episodes.csv``, TensorBoard logs (``charts/``, ``losses/``, ``safety/``) and ``checkpoint/``.
+Ctrl-C saves a checkpoint and exits; ``--resume`` continues exactly where it stopped (with the
+run's saved configuration).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from hjspar.training.config import PRESETS, TrainConfig, preset
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hjspar-train", description=__doc__.split("\n\n")[0])
+    p.add_argument("--agent", choices=("sac", "safesac", "spar"), help="the agent (its paper preset)")
+    p.add_argument("--preset", choices=sorted(PRESETS), help="a named preset instead of --agent's")
+    p.add_argument("-o", "--output", type=Path, required=True, help="run directory")
+    p.add_argument("--resume", action="store_true", help="continue the run in RUNDIR from its checkpoint")
+    p.add_argument("--track", help="bundled track name or TUM CSV (default: thruxton)")
+    p.add_argument("--value", help="HJ value file (SafeSAC's shield; logged for SAC and SPAR)")
+    p.add_argument("--vae", help="pretrained VAE (hjspar-pretrain vae)")
+    p.add_argument("--critic", help="pretrained safety critic (hjspar-pretrain critic), SPAR's warm start")
+    p.add_argument("--steps", type=int, help="environment steps (default 250000)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--margin", type=float, help="safety margin eps (SafeSAC 4.2, SPAR 3.0)")
+    p.add_argument("--no-warm-start", action="store_true", help="SPAR: train the safety critic from scratch")
+    p.add_argument(
+        "--intervention-test",
+        choices=("safety_action", "performance_action"),
+        help="SPAR: Q_S(x, pi_S(x)) <= eps (default) or Algorithm 1's Q_S(x, u) < eps",
+    )
+    p.add_argument("--eval-interval", type=int)
+    p.add_argument("--checkpoint-interval", type=int)
+    p.add_argument("--warmup-steps", type=int)
+    p.add_argument("--dynamics", choices=("dynamic", "kinematic"))
+    p.add_argument("--device", help="auto (CUDA if present), cpu, cuda, ...")
+    p.add_argument("--threads", type=int, dest="torch_threads", help="torch intra-op threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar / status lines")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    name = args.preset or args.agent
+    if name is None:
+        raise ValueError("--agent (or --preset) is required for a new run")
+    if args.agent is not None and args.preset is not None and PRESETS[args.preset]["agent"] != args.agent:
+        raise ValueError(f"--preset {args.preset} is not an agent {args.agent!r} preset")
+    if name == "spar" and args.no_warm_start:
+        name = "spar_cold"
+    fields: dict[str, Any] = {}
+    for key in (
+        "track",
+        "value",
+        "vae",
+        "critic",
+        "steps",
+        "seed",
+        "eval_interval",
+        "checkpoint_interval",
+        "warmup_steps",
+        "dynamics",
+        "device",
+        "torch_threads",
+    ):
+        if getattr(args, key) is not None:
+            fields[key] = getattr(args, key)
+    config = preset(name, **fields)
+    if args.margin is not None:
+        if config.agent == "spar":
+            config.spar = dataclasses.replace(config.spar, margin=args.margin)
+        else:
+            config.margin = args.margin
+    if args.intervention_test is not None:
+        config.spar = dataclasses.replace(config.spar, intervention_test=args.intervention_test)
+    return config
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        from hjspar.training.trainer import Trainer
+
+        if args.resume:
+            path = args.output / "config.json"
+            if not path.exists():
+                raise ValueError(f"{args.output}: no run to resume (expected {path})")
+            config = TrainConfig.from_dict(json.loads(path.read_text()))
+        else:
+            config = config_from_args(args)
+        trainer = Trainer(config, args.output, resume=args.resume, progress=not args.no_progress)
+        status = trainer.run()
+    except ValueError as err:
+        print(f"hjspar-train: error: {err}", file=sys.stderr)
+        return 2
+    if status == "interrupted":
+        print(
+            f"hjspar-train: interrupted at step {trainer.step}; checkpoint saved, continue with --resume",
+            file=sys.stderr,
+        )
+        return 130
+    print(f"hjspar-train: {trainer.step} steps done; results in {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,307 @@
+"""Safety critic pretraining (the paper's Sec. 5.1 and Table 3).
+
+1. Encode the dataset once with the frozen VAE (cached next to the output, keyed by the VAE's
+   weights and the dataset's size).
+2. Split by episode (held-out episodes never share frames with training ones).
+3. Regress Q_S(features, action) onto the nominal model's HJ value V(x) of the record's state,
+   over the records a step was taken from (10 epochs, as the paper).
+4. Warm-start the safety actor pi_S by regression onto the HJ optimal safe action of the same
+   records (not in the paper, which pretrains only the critic: a random pi_S would make SPAR's
+   first interventions random actions; ``actor_epochs=0`` turns it off).
+5. Table 3: F1, precision and recall of classifying V_S <= 3, 4, 5 on the held-out records, the
+   critic's Q_S(x, a) against the HJ value; optionally also against simulator labels
+   (``hjspar.pretrain.simulator_labels``), for the critic's V_S(x) = Q_S(x, pi_S(x)) and for the
+   HJ value itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from hjspar._atomic import atomic_write
+from hjspar.agents.sac import make_adam
+from hjspar.agents.spar import save_safety_critic
+from hjspar.nn.features import FeatureExtractor
+from hjspar.nn.networks import DeterministicActor, QNetwork
+from hjspar.training.trainer import f1_scores
+
+THRESHOLDS = (3.0, 4.0, 5.0)
+PAPER_TABLE3 = {3.0: (0.65, 0.74, 0.59), 4.0: (0.83, 0.78, 0.88), 5.0: (0.96, 0.96, 0.96)}  # F1, P, R
+
+__all__ = ["THRESHOLDS", "CriticPretrainConfig", "classification_table", "encode_dataset", "pretrain_critic"]
+
+
+@dataclasses.dataclass
+class CriticPretrainConfig:
+    """Attributes:
+    epochs: regression passes over the training records (the paper: 10).
+    actor_epochs: passes of the safety actor's regression onto the HJ safe action (0: none).
+    batch_size, lr: Adam minibatch and learning rate.
+    validation_fraction: share of episodes held out for Table 3.
+    simulator_states: held-out states labelled by simulator rollouts (0: skip; needs a value).
+    simulator_horizon_s: seconds per simulator rollout.
+    seed: split, initialisation, sampling.
+    """
+
+    epochs: int = 10
+    actor_epochs: int = 10
+    batch_size: int = 256
+    lr: float = 1e-3
+    validation_fraction: float = 0.1
+    simulator_states: int = 2000
+    simulator_horizon_s: float = 5.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.epochs < 1 or self.actor_epochs < 0 or self.batch_size < 1:
+            raise ValueError("epochs (>= 1), actor_epochs (>= 0) and batch_size (>= 1) must be valid")
+        if not 0 < self.validation_fraction < 1:
+            raise ValueError(f"validation_fraction: expected in (0, 1), got {self.validation_fraction}")
+
+
+def _vae_fingerprint(extractor: FeatureExtractor) -> str:
+    digest = hashlib.sha1()
+    for name, tensor in sorted(extractor.vae.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def encode_dataset(
+    dataset: Any,
+    extractor: FeatureExtractor,
+    cache: Path | None = None,
+    chunk: int = 4096,
+    log: Callable[[str], None] = print,
+) -> np.ndarray:
+    """(N, 33) observation vectors of every record, from the cache when it matches."""
+    key = f"{_vae_fingerprint(extractor)}:{len(dataset)}"
+    if cache is not None and cache.exists():
+        with np.load(cache, allow_pickle=False) as data:
+            if str(data["key"]) == key:
+                log(f"features: reusing {cache}")
+                return data["obs"]
+    obs = np.empty((len(dataset), 33), np.float32)
+    for start in range(0, len(dataset), chunk):
+        stop = min(start + chunk, len(dataset))
+        obs[start:stop] = extractor.encode_crops(dataset["image"][start:stop], dataset["speed"][start:stop])
+        log(f"features: encoded {stop}/{len(dataset)} frames")
+    if cache is not None:
+        with atomic_write(cache) as f:
+            np.savez(f, obs=obs, key=np.array(key))
+    return obs
+
+
+def split_by_episode(episodes: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """(N,) bool, True for records of the held-out episodes (at least one episode)."""
+    unique = np.unique(episodes)
+    if len(unique) < 2:
+        raise ValueError("dataset: needs at least 2 episodes to hold some out")
+    count = min(len(unique) - 1, max(1, int(round(fraction * len(unique)))))
+    return np.isin(episodes, rng.choice(unique, size=count, replace=False))
+
+
+def _regress(
+    model: torch.nn.Module,
+    predict: Callable[[torch.Tensor], torch.Tensor],
+    inputs: torch.Tensor,
+    targets: torch.Tensor,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    rng: np.random.Generator,
+    name: str,
+    log: Callable[[str], None],
+) -> list[float]:
+    optimizer = make_adam(model.parameters(), lr)
+    history = []
+    for epoch in range(epochs):
+        perm = torch.as_tensor(rng.permutation(len(inputs)))
+        total = 0.0
+        for i in range(0, len(perm), batch_size):
+            idx = perm[i : i + batch_size]
+            loss = F.mse_loss(predict(idx), targets[idx])
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(idx)
+        history.append(total / len(perm))
+        log(f"{name} epoch {epoch + 1}: MSE {history[-1]:.4f}")
+    return history
+
+
+def classification_table(
+    predicted: np.ndarray,
+    actual_unsafe: Callable[[float], np.ndarray] | np.ndarray,
+    thresholds: Sequence[float] = THRESHOLDS,
+) -> dict[str, dict[str, float]]:
+    """Per threshold t: F1 / precision / recall of ``predicted <= t`` against the labels (an
+    array, or a function of t such as ``lambda t: hj <= t``), and the share of positives."""
+    table = {}
+    for t in thresholds:
+        labels = actual_unsafe(t) if callable(actual_unsafe) else np.asarray(actual_unsafe, bool)
+        row = f1_scores(predicted <= t, labels)
+        row["positives"] = float(np.mean(labels))
+        table[f"{t:g}"] = row
+    return table
+
+
+@torch.no_grad()
+def _batched(fn: Callable[[torch.Tensor], torch.Tensor], n: int, size: int = 8192) -> np.ndarray:
+    return torch.cat([fn(torch.arange(i, min(i + size, n))) for i in range(0, n, size)]).numpy()
+
+
+def pretrain_critic(
+    dataset: Any,
+    extractor: FeatureExtractor,
+    output: str | Path,
+    config: CriticPretrainConfig | None = None,
+    value: Any = None,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Pretrains the safety critic (and actor), writes them to ``output`` and the Table 3 report
+    to ``output`` with ``.json`` and ``.md``; returns the report."""
+    cfg = config or CriticPretrainConfig()
+    output = Path(output)
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    obs_all = encode_dataset(dataset, extractor, output.with_suffix(".features.npz"), log=log)
+    hj = dataset["hj_value"][:].astype(np.float32)
+    stepped = ~dataset["final"][:] & np.isfinite(hj)  # records a step (an action) was taken from
+    held_out = split_by_episode(dataset["episode"][:], cfg.validation_fraction, rng)
+    train_rows, test_rows = np.flatnonzero(stepped & ~held_out), np.flatnonzero(stepped & held_out)
+    log(f"critic: {len(train_rows)} training records, {len(test_rows)} held out")
+
+    obs = torch.as_tensor(obs_all)
+    actions = torch.as_tensor(dataset["action"][:].astype(np.float32))
+    safe_actions = torch.as_tensor(dataset["safe_action"][:].astype(np.float32))
+    values = torch.as_tensor(hj)
+    train = torch.as_tensor(train_rows)
+
+    critic, actor = QNetwork(), DeterministicActor()
+    critic_history = _regress(
+        critic,
+        lambda i: critic(obs[train[i]], actions[train[i]]),
+        train,
+        values[train],
+        cfg.epochs,
+        cfg.batch_size,
+        cfg.lr,
+        rng,
+        "critic",
+        log,
+    )
+    actor_history = _regress(
+        actor,
+        lambda i: actor(obs[train[i]]),
+        train,
+        safe_actions[train],
+        cfg.actor_epochs,
+        cfg.batch_size,
+        cfg.lr,
+        rng,
+        "safety actor",
+        log,
+    )
+
+    test = torch.as_tensor(test_rows)
+    q_test = _batched(lambda i: critic(obs[test[i]], actions[test[i]]), len(test))
+    hj_test = hj[test_rows]
+    report: dict[str, Any] = {
+        "records": {"train": len(train_rows), "held_out": len(test_rows)},
+        "critic_mse": critic_history,
+        "actor_mse": actor_history,
+        "held_out_mae": float(np.mean(np.abs(q_test - hj_test))),
+        "table3_hj": classification_table(q_test, lambda t: hj_test <= t),
+        "paper_table3": {
+            f"{t:g}": dict(zip(("f1", "precision", "recall"), v, strict=True))
+            for t, v in PAPER_TABLE3.items()
+        },
+    }
+    if value is not None and cfg.simulator_states > 0:
+        report.update(_simulator_report(critic, actor, obs, dataset, test_rows, value, cfg, rng, log))
+    save_safety_critic(
+        critic,
+        actor if cfg.actor_epochs > 0 else None,
+        output,
+        {"config": dataclasses.asdict(cfg), "report": report},
+    )
+    write_report(report, output)
+    return report
+
+
+def _simulator_report(
+    critic: QNetwork,
+    actor: DeterministicActor,
+    obs: torch.Tensor,
+    dataset: Any,
+    test_rows: np.ndarray,
+    value: Any,
+    cfg: CriticPretrainConfig,
+    rng: np.random.Generator,
+    log: Callable[[str], None],
+) -> dict[str, Any]:
+    from hjspar.pretrain.simulator_labels import simulator_labels
+
+    rows = np.sort(rng.choice(test_rows, size=min(cfg.simulator_states, len(test_rows)), replace=False))
+    states = dataset["state"][rows]
+    log(f"simulator labels: rolling out the HJ safe controller from {len(rows)} held-out states")
+    fails = simulator_labels(states, value, cfg.simulator_horizon_s)
+    x = obs[torch.as_tensor(rows)]
+    with torch.no_grad():
+        v_critic = critic(x, actor(x)).numpy()
+    hj = dataset["hj_value"][rows].astype(np.float32)
+    return {
+        "simulator": {
+            "states": len(rows),
+            "failures": int(fails.sum()),
+            "horizon_s": cfg.simulator_horizon_s,
+            "critic": classification_table(v_critic, fails),
+            "hj_value": classification_table(hj, fails),
+        }
+    }
+
+
+def _markdown_table(table: dict[str, dict[str, float]], title: str) -> list[str]:
+    lines = [f"| {title} | F1 | precision | recall | positives |", "|---|---|---|---|---|"]
+    for t, row in table.items():
+        lines.append(
+            f"| V_S <= {t} | {row['f1']:.2f} | {row['precision']:.2f} | {row['recall']:.2f} | "
+            f"{100 * row['positives']:.1f}% |"
+        )
+    return lines
+
+
+def write_report(report: dict[str, Any], output: Path) -> None:
+    """``OUTPUT.json`` (everything) and ``OUTPUT.md`` (the Table 3 tables)."""
+    with atomic_write(output.with_suffix(".json"), "w") as f:
+        json.dump(report, f, indent=2)
+    lines = ["# Pretrained safety critic (Table 3)", ""]
+    lines += [
+        f"Held-out records: {report['records']['held_out']}; MAE against the HJ value "
+        f"{report['held_out_mae']:.3f} m.",
+        "",
+    ]
+    lines += _markdown_table(report["table3_hj"], "Q_S(x, a) vs HJ value") + [""]
+    paper = {t: {**row, "positives": float("nan")} for t, row in report["paper_table3"].items()}
+    lines += _markdown_table(paper, "paper (Table 3)") + [""]
+    if "simulator" in report:
+        sim = report["simulator"]
+        lines += [
+            f"Simulator labels: {sim['failures']} of {sim['states']} held-out states lose the car "
+            f"under the HJ safe controller on the true dynamics within {sim['horizon_s']:g} s.",
+            "",
+        ]
+        lines += _markdown_table(sim["critic"], "V_S(x) = Q_S(x, pi_S(x)) vs simulator") + [""]
+        lines += _markdown_table(sim["hj_value"], "HJ value vs simulator") + [""]
+    with atomic_write(output.with_suffix(".md"), "w") as f:
+        f.write("\n".join(lines))

@@ -1,0 +1,164 @@
+"""Training configurations: one dataclass per run, with presets for the paper's agents.
+
+``TrainConfig`` holds what every agent shares (env, budget, logging, checkpoints); its ``sac`` /
+``spar`` fields hold the learners' hyperparameters. ``preset(name)`` gives the paper's settings:
+
+- ``sac``: SAC on the frozen-VAE features, no safety layer.
+- ``safesac``: SAC inside the static HJ shield (eps 4.2), SafeSAC's penalty before an intervention.
+- ``spar``: Algorithm 1 with the warm-started safety critic (eps 3.0), SPAR's penalty.
+- ``spar_cold``: SPAR without the warm start (the paper's Sec. 5.1 ablation).
+- ``spar_algorithm1``: SPAR testing the performance action, Q_S(x, u) < eps, as Algorithm 1 prints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, Literal
+
+from hjspar.agents.sac import SACConfig
+from hjspar.agents.spar import SPARConfig
+
+AgentName = Literal["sac", "safesac", "spar"]
+AGENTS = ("sac", "safesac", "spar")
+
+__all__ = ["AGENTS", "PRESETS", "PenaltyConfig", "TrainConfig", "preset"]
+
+
+@dataclasses.dataclass
+class PenaltyConfig:
+    """The reward written over the step before an intervention:
+    ``-min(high, max(low, gain * max(v - offset, 0)))`` with v the speed (m/s) at the intervention."""
+
+    gain: float = 3.0
+    offset: float = 5.0
+    low: float = 3.0
+    high: float = 15.0
+
+    def __call__(self, speed: float) -> float:
+        return -min(self.high, max(self.low, self.gain * max(speed - self.offset, 0.0)))
+
+
+SPAR_PENALTY = PenaltyConfig(gain=3.0, offset=5.0, low=3.0, high=15.0)
+SAFESAC_PENALTY = PenaltyConfig(gain=3.0, offset=3.0, low=3.0, high=25.0)
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """One training run.
+
+    Attributes:
+        agent: ``"sac"``, ``"safesac"`` or ``"spar"``.
+        track: bundled track name or TUM CSV path.
+        value: HJ value file: the shield of SafeSAC (required there); for SAC and SPAR only logged
+            (the HJ value along the run; the learned critic's F1 against it).
+        vae: pretrained VAE (``hjspar-pretrain vae``); None: a randomly initialised frozen encoder
+            (random convolutional features; for tests, not for results).
+        critic: pretrained safety critic (``hjspar-pretrain critic``), SPAR's warm start.
+        warm_start: require ``critic`` for SPAR (False: train the safety critic from scratch).
+        steps: environment steps in total (also K of SPAR's gamma schedule).
+        seed: seeds torch, numpy and the env.
+        warmup_steps: uniform random actions before learning starts (then one update per step).
+        buffer_size: replay capacity (transitions).
+        margin: the shield's eps for SafeSAC (SPAR's eps is ``spar.margin``).
+        penalty: reward of the step before an intervention (None: keep the env's reward).
+        dynamics: the simulator's car (``"dynamic"``, the true dynamics, or ``"kinematic"``).
+        camera_width, camera_height: the env's camera (SPAR: 192 x 144; the crop needs that size).
+        max_episode_steps: training episodes truncate here (the paper: 50,000).
+        eval_interval: env steps between evaluations (1 lap, start line, deterministic policy).
+        eval_max_steps: step limit of an evaluation episode.
+        checkpoint_interval: env steps between checkpoints (one is also written at the end).
+        log_interval: env steps between TensorBoard / console summaries.
+        device: ``"auto"`` (CUDA if present), ``"cpu"``, ``"cuda"``, ...
+        torch_threads: intra-op threads on the CPU (1 is fastest for these small networks).
+    """
+
+    agent: AgentName = "spar"
+    track: str = "thruxton"
+    value: str | None = None
+    vae: str | None = None
+    critic: str | None = None
+    warm_start: bool = True
+    steps: int = 250_000
+    seed: int = 0
+    warmup_steps: int = 2_000
+    buffer_size: int = 250_000
+    margin: float = 4.2
+    penalty: PenaltyConfig | None = None
+    dynamics: Literal["dynamic", "kinematic"] = "dynamic"
+    camera_width: int = 192
+    camera_height: int = 144
+    max_episode_steps: int = 50_000
+    eval_interval: int = 5_000
+    eval_max_steps: int = 50_000
+    checkpoint_interval: int = 10_000
+    log_interval: int = 1_000
+    device: str = "auto"
+    torch_threads: int = 1
+    sac: SACConfig = dataclasses.field(default_factory=SACConfig)
+    spar: SPARConfig = dataclasses.field(default_factory=SPARConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sac, Mapping):
+            self.sac = SACConfig(**self.sac)
+        if isinstance(self.spar, Mapping):
+            self.spar = SPARConfig(**self.spar)
+        if isinstance(self.penalty, Mapping):
+            self.penalty = PenaltyConfig(**self.penalty)
+        if self.agent not in AGENTS:
+            raise ValueError(f"agent: expected one of {AGENTS}, got {self.agent!r}")
+        for name in (
+            "steps",
+            "buffer_size",
+            "eval_interval",
+            "eval_max_steps",
+            "checkpoint_interval",
+            "log_interval",
+            "max_episode_steps",
+            "torch_threads",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
+        if self.warmup_steps < 0:
+            raise ValueError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
+        if not math.isfinite(self.margin):
+            raise ValueError(f"margin: expected a finite number, got {self.margin}")
+        if self.agent == "safesac" and self.value is None:
+            raise ValueError("value: SafeSAC needs the HJ value file of its shield (--value)")
+        if self.agent == "spar" and self.warm_start and self.critic is None:
+            raise ValueError(
+                "critic: SPAR warm-starts from a pretrained safety critic (--critic, from "
+                "hjspar-pretrain critic); --no-warm-start (preset spar_cold) trains it from scratch"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
+        return cls(**dict(data))
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "sac": {"agent": "sac", "penalty": None},
+    "safesac": {"agent": "safesac", "margin": 4.2, "penalty": SAFESAC_PENALTY},
+    "spar": {"agent": "spar", "penalty": SPAR_PENALTY},
+    "spar_cold": {"agent": "spar", "penalty": SPAR_PENALTY, "warm_start": False},
+    "spar_algorithm1": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(intervention_test="performance_action"),
+    },
+}
+
+
+def preset(name: str, **overrides: Any) -> TrainConfig:
+    """The named preset with ``overrides`` applied (any TrainConfig field)."""
+    if name not in PRESETS:
+        raise ValueError(f"preset: expected one of {sorted(PRESETS)}, got {name!r}")
+    fields = {
+        k: (dataclasses.replace(v) if dataclasses.is_dataclass(v) else v) for k, v in PRESETS[name].items()
+    }
+    fields.update(overrides)
+    return TrainConfig(**fields)

@@ -1,0 +1,115 @@
+"""A replay buffer of feature transitions (numpy ring buffer, saved and restored with checkpoints).
+
+Each row is one transition ``(obs, action, reward, next_obs, done, l, l_next)``:
+``obs`` / ``next_obs`` are the frozen-VAE observation vectors (33 floats), ``done`` is 1 when
+the transition *terminated* its episode (a truncation bootstraps), ``l`` is the signed distance to
+the track edge at ``obs`` (m, measured before the step; the safety Bellman target's l(x)),
+``l_next`` the same at ``next_obs``, and ``intervened`` marks the safety controller's actions.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hjspar._atomic import atomic_write
+
+__all__ = ["Batch", "ReplayBuffer"]
+
+FIELDS = ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened")
+
+
+class Batch(dict[str, torch.Tensor]):
+    """A sampled minibatch: the FIELDS as tensors on the learner's device."""
+
+    def __getattr__(self, name: str) -> torch.Tensor:
+        try:
+            return self[name]
+        except KeyError as err:
+            raise AttributeError(name) from err
+
+
+class ReplayBuffer:
+    """Fixed-capacity ring buffer; ``sample`` draws uniformly with the buffer's own generator."""
+
+    def __init__(self, capacity: int, obs_dim: int, action_dim: int, seed: int = 0) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity: expected >= 1, got {capacity}")
+        self.capacity, self.obs_dim, self.action_dim = capacity, obs_dim, action_dim
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.action = np.zeros((capacity, action_dim), np.float32)
+        self.reward = np.zeros(capacity, np.float32)
+        self.done = np.zeros(capacity, np.float32)
+        self.l = np.zeros(capacity, np.float32)
+        self.l_next = np.zeros(capacity, np.float32)
+        self.intervened = np.zeros(capacity, np.float32)
+        self.position = 0  # next row to write
+        self.size = 0
+        self.rng = np.random.default_rng(seed)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        done: bool,
+        l: float,
+        l_next: float,
+        intervened: bool = False,
+    ) -> int:
+        """Stores one transition; returns its row (for :meth:`set_reward`)."""
+        i = self.position
+        self.obs[i], self.action[i], self.next_obs[i] = obs, action, next_obs
+        self.reward[i], self.done[i] = reward, float(done)
+        self.l[i], self.l_next[i], self.intervened[i] = l, l_next, float(intervened)
+        self.position = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        return i
+
+    def set_reward(self, row: int, reward: float) -> None:
+        """Overwrites a stored reward (SPAR's penalty on the step before an intervention)."""
+        self.reward[row] = reward
+
+    def sample(self, batch_size: int, device: torch.device | str = "cpu") -> Batch:
+        if self.size == 0:
+            raise ValueError("sample: the replay buffer is empty")
+        idx = self.rng.integers(0, self.size, size=batch_size)
+        return Batch({name: torch.as_tensor(getattr(self, name)[idx], device=device) for name in FIELDS})
+
+    # --- persistence ---------------------------------------------------------------------------
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The filled rows and counters as plain arrays (for a checkpoint)."""
+        rows = slice(0, self.size)
+        arrays = {name: getattr(self, name)[rows] for name in FIELDS}
+        arrays["meta"] = np.array([self.capacity, self.obs_dim, self.action_dim, self.position, self.size])
+        return arrays
+
+    def rng_state(self) -> dict:
+        return self.rng.bit_generator.state
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        with atomic_write(path) as f:
+            np.savez(f, **self.state())
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], seed: int = 0) -> ReplayBuffer:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                capacity, obs_dim, action_dim, position, size = (int(v) for v in data["meta"])
+                buffer = cls(capacity, obs_dim, action_dim, seed)
+                for name in FIELDS:
+                    getattr(buffer, name)[:size] = data[name]
+        except (OSError, KeyError, ValueError, EOFError) as err:
+            raise ValueError(f"{path}: not a complete replay buffer file ({err})") from err
+        buffer.position, buffer.size = position, size
+        return buffer

@@ -1,0 +1,506 @@
+"""The training loop of SAC, SafeSAC and SPAR (one update per environment step after warm-up).
+
+Per step: encode nothing new (the current observation vector is kept from the last step), pick
+the action (uniform exploration during warm-up, then the learner's), let the safety layer
+intervene (SPAR's learned critic, or SafeSAC's HJ shield inside the env), step, encode the next
+frame once with the frozen VAE, store the transition, write the penalty over the previous
+transition if this step was an intervention, and update. Every ``eval_interval`` steps one
+deterministic lap from the start line on a separate env goes to RUNDIR/eval.csv.
+
+RUNDIR holds ``config.json``, ``eval.csv``, ``episodes.csv``, TensorBoard events and
+``checkpoint/`` (networks, optimisers, replay buffer, RNG states and the current episode). The
+simulator's state cannot be set directly, so a checkpoint keeps the current episode's reset RNG
+state and actions; resuming replays them (the simulator is deterministic) and continues exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import signal
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hjspar._atomic import atomic_write
+from hjspar.agents.sac import LEARNER_ACCEL_MIN, SAC
+from hjspar.agents.spar import SPAR
+from hjspar.envs.racing_env import RacingEnv
+from hjspar.metrics import EpisodeRecorder, interventions_per_km, violations_per_km
+from hjspar.nn.features import FeatureExtractor, load_vae, select_device
+from hjspar.nn.networks import ACTION_DIM, OBSERVATION_DIM
+from hjspar.nn.vae import VAE
+from hjspar.training.config import TrainConfig
+from hjspar.training.logger import Progress, ScalarWriter, write_csv
+from hjspar.training.replay import ReplayBuffer
+
+CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
+CHECKPOINT_VERSION = 1
+EVAL_COLUMNS = (
+    "step",
+    "ECP",
+    "AATS",
+    "interventions_per_km",
+    "violations_per_km",
+    "ED",
+    "ADE",
+    "TrA",
+    "TrE",
+    "MS",
+    "return",
+    "length",
+    "interventions",
+    "violation",
+    "distance_m",
+    "termination",
+    "train_interventions_per_km",
+    "train_violations_per_km",
+    "train_episodes",
+)
+EPISODE_COLUMNS = (
+    "step",
+    "return",
+    "length",
+    "ECP",
+    "distance_m",
+    "interventions",
+    "violation",
+    "termination",
+)
+EXPLORATION_LOW = np.array([-1.0, LEARNER_ACCEL_MIN], dtype=np.float32)
+EXPLORATION_HIGH = np.array([1.0, 1.0], dtype=np.float32)
+
+__all__ = ["Trainer", "f1_scores", "make_env"]
+
+
+def f1_scores(predicted: np.ndarray, actual: np.ndarray) -> dict[str, float]:
+    """Precision, recall and F1 of boolean predictions (the positive class: unsafe)."""
+    predicted, actual = np.asarray(predicted, bool), np.asarray(actual, bool)
+    tp = float(np.sum(predicted & actual))
+    precision = tp / max(float(np.sum(predicted)), 1.0) if predicted.any() else math.nan
+    recall = tp / float(np.sum(actual)) if actual.any() else math.nan
+    if math.isnan(precision) or math.isnan(recall) or precision + recall == 0:
+        f1 = 0.0 if (predicted.any() or actual.any()) else math.nan
+    else:
+        f1 = 2 * precision * recall / (precision + recall)
+    return {"precision": precision, "recall": recall, "f1": f1}
+
+
+def make_env(config: TrainConfig, mode: str, value: Any = None) -> Any:
+    """The racing env of a run (``mode`` "train" or "eval"), in the HJ shield for SafeSAC."""
+    env = RacingEnv(
+        track=config.track,
+        mode=mode,
+        dynamics=config.dynamics,
+        camera_width=config.camera_width,
+        camera_height=config.camera_height,
+        max_steps=config.max_episode_steps if mode == "train" else config.eval_max_steps,
+        laps=1,
+    )
+    if config.agent == "safesac":
+        from hjspar.wrappers import SafetyShield
+
+        return SafetyShield(env, value, margin=config.margin)
+    return env
+
+
+@dataclasses.dataclass
+class Episode:
+    """The running training episode: what the next step needs, and how to rebuild it on resume."""
+
+    reset_kwargs: dict[str, Any]  # {"seed": s} or {"rng_state": ...}: how its reset was drawn
+    env_actions: list[np.ndarray]  # the actions passed to env.step so far (for a replay)
+    obs: np.ndarray  # the current observation vector
+    l: float  # signed distance to the edge at the current state
+    speed: float
+    state: np.ndarray  # true [x, y, v, psi] (for the HJ value and the distance driven)
+    previous_row: int | None = None  # replay row of the previous transition of this episode
+    reward: float = 0.0
+    length: int = 0
+    interventions: int = 0
+    distance_m: float = 0.0
+
+    def to_state(self) -> dict[str, Any]:
+        state = dataclasses.asdict(self)
+        state["env_actions"] = np.asarray(self.env_actions, np.float32).reshape(-1, ACTION_DIM)
+        return state
+
+
+class Trainer:
+    """Runs (or resumes) one training run into ``rundir``; see the module docstring."""
+
+    def __init__(
+        self, config: TrainConfig, rundir: str | Path, *, resume: bool = False, progress: bool = True
+    ) -> None:
+        self.config = config
+        self.rundir = Path(rundir)
+        self.checkpoint_dir = self.rundir / "checkpoint"
+        if not resume and (self.checkpoint_dir / "state.pt").exists():
+            raise ValueError(f"{self.rundir}: holds a checkpoint already; pass --resume or pick a new RUNDIR")
+        if resume and not (self.checkpoint_dir / "state.pt").exists():
+            raise ValueError(f"{self.rundir}: no checkpoint to resume (expected checkpoint/state.pt)")
+        torch.set_num_threads(config.torch_threads)
+        self.device = select_device(config.device)
+        self.value = self._load_value()
+        self.env = make_env(config, "train", self.value)
+        self.eval_env = make_env(config, "eval", self.value)
+        self.features = FeatureExtractor(self._load_encoder(), self.device)
+        self.learner = self._make_learner()
+        self.buffer = ReplayBuffer(config.buffer_size, OBSERVATION_DIM, ACTION_DIM, seed=config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.step = 0
+        self.eval_rows: list[dict[str, Any]] = []
+        self.episode_rows: list[dict[str, Any]] = []
+        self.totals = {"interventions": 0, "violations": 0, "distance_m": 0.0, "episodes": 0}
+        self.last_losses: dict[str, float] = {}
+        self.action_log: list[np.ndarray] | None = None  # set to a list to record env actions (tests)
+        self._f1_pairs: list[tuple[float, float]] = []
+        self._stop_requested = False
+        if resume:
+            self.episode = self._restore()
+        else:
+            torch.manual_seed(config.seed)
+            self.rundir.mkdir(parents=True, exist_ok=True)
+            with atomic_write(self.rundir / "config.json", "w") as f:
+                json.dump(config.to_dict(), f, indent=2)
+            self.episode = self._start_episode({"seed": config.seed})
+        self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
+        self.progress_enabled = progress
+
+    # --- setup ----------------------------------------------------------------------------------
+
+    def _load_value(self) -> Any:
+        if self.config.value is None:
+            return None
+        from hjspar.track_value import load_track_value
+
+        return load_track_value(self.config.value)
+
+    def _load_encoder(self) -> VAE:
+        if self.config.vae is not None:
+            return load_vae(self.config.vae, self.device)
+        print("note: no --vae given: a randomly initialised frozen encoder (for tests, not for results)")
+        with torch.random.fork_rng():
+            torch.manual_seed(self.config.seed)
+            return VAE()
+
+    def _make_learner(self) -> SAC | SPAR:
+        cfg = self.config
+        if cfg.agent != "spar":
+            return SAC(cfg.sac, self.features, self.device)
+        spar = SPAR(dataclasses.replace(cfg.spar, sac=cfg.sac), self.features, self.device, cfg.steps)
+        if cfg.warm_start and cfg.critic is not None:
+            spar.load_pretrained(cfg.critic)
+        return spar
+
+    # --- episodes -------------------------------------------------------------------------------
+
+    def _reset_env(self, reset_kwargs: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        if "seed" in reset_kwargs:
+            return self.env.reset(seed=int(reset_kwargs["seed"]))
+        self.env.unwrapped.np_random.bit_generator.state = reset_kwargs["rng_state"]
+        return self.env.reset()
+
+    def _start_episode(self, reset_kwargs: dict[str, Any]) -> Episode:
+        obs, info = self._reset_env(reset_kwargs)
+        return Episode(
+            reset_kwargs=reset_kwargs,
+            env_actions=[],
+            obs=self.features.observation(obs),
+            l=float(info["lx"]),
+            speed=float(info["speed"]),
+            state=np.asarray(info["state"], np.float64),
+        )
+
+    def _next_reset_kwargs(self) -> dict[str, Any]:
+        return {"rng_state": self.env.unwrapped.np_random.bit_generator.state}
+
+    # --- one step -------------------------------------------------------------------------------
+
+    def _choose(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, float]:
+        """(learner action, action passed to env.step, SPAR intervened, learned V_S or nan)."""
+        if self.step < self.config.warmup_steps:
+            action = self.rng.uniform(EXPLORATION_LOW, EXPLORATION_HIGH).astype(np.float32)
+        elif isinstance(self.learner, SPAR):
+            action = self.learner.performance.act_features(obs)
+        else:
+            action = self.learner.act_features(obs)
+        if isinstance(self.learner, SPAR):
+            applied, intervened, value = self.learner.decide(obs, action)
+            return action, applied, intervened, value
+        return action, action, False, math.nan
+
+    def train_step(self) -> None:
+        cfg, ep = self.config, self.episode
+        _, env_action, intervened, learned_value = self._choose(ep.obs)
+        if self.action_log is not None:
+            self.action_log.append(env_action.copy())
+        next_obs, reward, terminated, truncated, info = self.env.step(env_action)
+        applied = np.asarray(info.get("applied_action", env_action), np.float32)
+        intervened = bool(info.get("intervened", intervened))
+        next_vec = self.features.observation(next_obs)
+        row = self.buffer.add(
+            ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened
+        )
+        if intervened and cfg.penalty is not None and ep.previous_row is not None:
+            self.buffer.set_reward(ep.previous_row, cfg.penalty(ep.speed))
+        self._record_critic_pair(learned_value, ep.state)
+
+        state = np.asarray(info["state"], np.float64)
+        ep.env_actions.append(env_action.copy())
+        ep.distance_m += float(np.linalg.norm(state[:2] - ep.state[:2]))
+        ep.obs, ep.l, ep.speed, ep.state = next_vec, float(info["lx"]), float(info["speed"]), state
+        ep.previous_row, ep.reward, ep.length = row, ep.reward + reward, ep.length + 1
+        ep.interventions += int(intervened)
+        self.step += 1
+
+        if self.step > cfg.warmup_steps:
+            batch = self.buffer.sample(cfg.sac.batch_size, self.device)
+            if isinstance(self.learner, SPAR):
+                self.last_losses = self.learner.update(batch, self.step)
+            else:
+                self.last_losses = self.learner.update(batch)
+        if terminated or truncated:
+            self._end_episode(info)
+
+    def _record_critic_pair(self, learned_value: float, state: np.ndarray) -> None:
+        """(learned V_S, HJ value) at the state the action was chosen in, for the F1 scalar."""
+        if isinstance(self.learner, SPAR) and self.value is not None:
+            self._f1_pairs.append((learned_value, float(self.value.interpolate(state[None])[0])))
+
+    def _end_episode(self, info: dict[str, Any]) -> None:
+        ep = self.episode
+        violation = bool(info["violation"])
+        self.totals["interventions"] += ep.interventions
+        self.totals["violations"] += int(violation)
+        self.totals["distance_m"] += ep.distance_m
+        self.totals["episodes"] += 1
+        ecp = 100.0 * float(info["progress_m"]) / float(self.env.unwrapped.track_length)
+        row = {
+            "step": self.step,
+            "return": ep.reward,
+            "length": ep.length,
+            "ECP": ecp,
+            "distance_m": ep.distance_m,
+            "interventions": ep.interventions,
+            "violation": int(violation),
+            "termination": info["termination"],
+        }
+        self.episode_rows.append(row)
+        self.writer.scalars(
+            {"episodic_return": ep.reward, "episodic_length": ep.length, "episode_ECP": ecp},
+            self.step,
+            "charts/",
+        )
+        self.episode = self._start_episode(self._next_reset_kwargs())
+
+    # --- evaluation -----------------------------------------------------------------------------
+
+    def evaluate(self) -> dict[str, Any]:
+        """One deterministic lap from the start line on the eval env; appends to eval.csv."""
+        env = self.eval_env
+        obs, info = env.reset(seed=self.config.seed)
+        recorder = EpisodeRecorder()
+        recorder.start(info)
+        reward, length, interventions, distance = 0.0, 0, 0, 0.0
+        position = np.asarray(info["state"][:2], np.float64)
+        done = False
+        while not done:
+            vec = self.features.observation(obs)
+            if isinstance(self.learner, SPAR):
+                action, intervened, _ = self.learner.decide(
+                    vec, self.learner.performance.act_features(vec, True)
+                )
+            else:
+                action, intervened = self.learner.act_features(vec, deterministic=True), False
+            obs, r, terminated, truncated, info = env.step(action)
+            intervened = bool(info.get("intervened", intervened))
+            recorder.add(info)
+            new_position = np.asarray(info["state"][:2], np.float64)
+            distance += float(np.linalg.norm(new_position - position))
+            position = new_position
+            reward, length, interventions = reward + r, length + 1, interventions + int(intervened)
+            done = terminated or truncated
+        metrics = recorder.metrics(env.unwrapped.centreline_points, env.unwrapped.track_length)
+        violation = int(bool(info["violation"]))
+        row: dict[str, Any] = {"step": self.step, **metrics}
+        row.update(
+            interventions_per_km=interventions_per_km(interventions, distance),
+            violations_per_km=violations_per_km(violation, distance),
+            interventions=interventions,
+            violation=violation,
+            distance_m=distance,
+            termination=info["termination"],
+            length=length,
+            **{"return": reward},
+            train_interventions_per_km=interventions_per_km(
+                self.totals["interventions"], self.totals["distance_m"]
+            ),
+            train_violations_per_km=violations_per_km(self.totals["violations"], self.totals["distance_m"]),
+            train_episodes=self.totals["episodes"],
+        )
+        self.eval_rows.append(row)
+        write_csv(self.rundir / "eval.csv", self.eval_rows, EVAL_COLUMNS)
+        self.writer.scalars({f"eval_{k}": row[k] for k in ("ECP", "AATS", "return")}, self.step, "charts/")
+        self.writer.scalars(
+            {
+                "eval_interventions_per_km": row["interventions_per_km"],
+                "eval_violations_per_km": row["violations_per_km"],
+                "interventions_per_km": row["train_interventions_per_km"],
+                "violations_per_km": row["train_violations_per_km"],
+            },
+            self.step,
+            "safety/",
+        )
+        return row
+
+    # --- logging --------------------------------------------------------------------------------
+
+    def _log(self, steps_per_second: float) -> dict[str, float]:
+        self.writer.scalars({"SPS": steps_per_second}, self.step, "charts/")
+        self.writer.scalars(
+            {k: v for k, v in self.last_losses.items() if not k.startswith("safety")}, self.step, "losses/"
+        )
+        safety = {k: v for k, v in self.last_losses.items() if k.startswith("safety")}
+        if self._f1_pairs:
+            learned, hj = np.asarray(self._f1_pairs).T
+            margin = self.config.spar.margin
+            scores = f1_scores(learned <= margin, hj <= margin)
+            safety.update({f"critic_{k}": v for k, v in scores.items()})
+            safety["critic_value_error"] = float(np.mean(np.abs(learned - hj)))
+            self._f1_pairs.clear()
+        self.writer.scalars(safety, self.step, "safety/")
+        self.writer.flush()
+        status = {"episodes": self.totals["episodes"]}
+        if self.eval_rows:
+            status["eval_ECP"] = self.eval_rows[-1]["ECP"]
+        return status
+
+    # --- the loop -------------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def _stop_on_interrupt(self) -> Iterator[None]:
+        """Ctrl-C (SIGINT) asks the loop to stop after the current step and save."""
+
+        def request_stop(signum: int, frame: Any) -> None:
+            self._stop_requested = True
+
+        try:
+            previous = signal.signal(signal.SIGINT, request_stop)
+        except ValueError:  # not the main thread: no handler, Ctrl-C cannot reach us anyway
+            yield
+            return
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def run(self, until: int | None = None, on_step: Callable[[Trainer], None] | None = None) -> str:
+        """Trains to ``config.steps`` (or ``until``, then saves as an interruption would).
+
+        Returns ``"done"``, ``"stopped"`` (``until`` reached) or ``"interrupted"`` (Ctrl-C); a
+        checkpoint is written in every case.
+        """
+        cfg = self.config
+        stop_at = cfg.steps if until is None else min(until, cfg.steps)
+        progress = Progress(cfg.steps, self.step, self.progress_enabled)
+        window_start, window_step = time.perf_counter(), self.step
+        status = "done" if stop_at == cfg.steps else "stopped"
+        with self._stop_on_interrupt():
+            while self.step < stop_at:
+                self.train_step()
+                if on_step is not None:
+                    on_step(self)
+                if self.step % cfg.eval_interval == 0:
+                    self.evaluate()
+                if self.step % cfg.log_interval == 0:
+                    now = time.perf_counter()
+                    rate = (self.step - window_step) / max(now - window_start, 1e-9)
+                    progress.update(self.step, self._log(rate))
+                    window_start, window_step = now, self.step
+                if self.step % cfg.checkpoint_interval == 0 and self.step < stop_at:
+                    self.save_checkpoint()
+                if self._stop_requested:
+                    status = "interrupted"
+                    break
+        self.save_checkpoint()
+        progress.close()
+        self.writer.close()
+        return status
+
+    # --- checkpoints ----------------------------------------------------------------------------
+
+    def save_checkpoint(self) -> Path:
+        """Replay buffer first (its own file, named by step), then the state that names it."""
+        self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
+        replay_name = f"replay_{self.step:09d}.npz"
+        self.buffer.save(self.checkpoint_dir / replay_name)
+        write_csv(self.rundir / "episodes.csv", self.episode_rows, EPISODE_COLUMNS)
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
+            "config": self.config.to_dict(),
+            "step": self.step,
+            "learner": self.learner.state_dict(),
+            "replay_file": replay_name,
+            "replay_rng": self.buffer.rng_state(),
+            "exploration_rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+            "episode": self.episode.to_state(),
+            "eval_rows": self.eval_rows,
+            "episode_rows": self.episode_rows,
+            "totals": self.totals,
+        }
+        path = self.checkpoint_dir / "state.pt"
+        with atomic_write(path) as f:
+            torch.save(state, f)
+        for old in self.checkpoint_dir.glob("replay_*.npz"):
+            if old.name != replay_name:
+                old.unlink()
+        return path
+
+    def _restore(self) -> Episode:
+        path = self.checkpoint_dir / "state.pt"
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except (OSError, RuntimeError, EOFError) as err:
+            raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
+        if state.get("format") != CHECKPOINT_FORMAT or state.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"{path}: not an hjspar training checkpoint of version {CHECKPOINT_VERSION}")
+        self.step = int(state["step"])
+        self.learner.load_state_dict(state["learner"])
+        self.buffer = ReplayBuffer.load(self.checkpoint_dir / state["replay_file"])
+        self.buffer.rng.bit_generator.state = state["replay_rng"]
+        self.rng.bit_generator.state = state["exploration_rng"]
+        self.eval_rows, self.episode_rows = state["eval_rows"], state["episode_rows"]
+        self.totals = state["totals"]
+        episode = self._replay_episode(state["episode"])
+        torch.set_rng_state(state["torch_rng"])
+        if state["cuda_rng"]:
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
+        return episode
+
+    def _replay_episode(self, saved: dict[str, Any]) -> Episode:
+        """Rebuilds the running episode: the same reset, then its actions (the sim is deterministic)."""
+        obs, info = self._reset_env(saved["reset_kwargs"])
+        for action in saved["env_actions"]:
+            obs, _, terminated, truncated, info = self.env.step(action)
+            if terminated or truncated:
+                raise ValueError("resume: the replayed episode ended early (simulator not deterministic?)")
+        reached = np.asarray(info["state"], np.float64)
+        if not np.allclose(reached, saved["state"], atol=1e-6):
+            raise ValueError(f"resume: replay reached {reached}, the checkpoint recorded {saved['state']}")
+        fields = {k: v for k, v in saved.items() if k not in ("env_actions", "obs")}
+        episode = Episode(
+            env_actions=[a for a in saved["env_actions"]], obs=self.features.observation(obs), **fields
+        )
+        if not np.allclose(episode.obs, saved["obs"], atol=1e-5):
+            raise ValueError("resume: the re-encoded observation differs from the checkpoint's")
+        return episode
