@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 from collections.abc import Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -23,7 +23,9 @@ from torch.nn import functional as F
 
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.networks import ACTION_DIM, QNetwork, SquashedGaussianActor
-from hjspar.training.replay import Batch
+
+if TYPE_CHECKING:
+    from hjspar.training.replay import Batch
 
 # SPAR/SafeSAC clip the learner's normalised accel to [-0.125, 1]: gentle braking at most.
 LEARNER_ACCEL_MIN = -0.125
@@ -123,7 +125,7 @@ class SAC:
 
     @property
     def alpha(self) -> float:
-        return float(self.log_alpha.exp())
+        return self.log_alpha.detach().exp().item()
 
     # --- acting ---------------------------------------------------------------------------------
 

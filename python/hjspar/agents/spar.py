@@ -22,7 +22,7 @@ import dataclasses
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import torch
@@ -32,7 +32,9 @@ from hjspar._atomic import atomic_write
 from hjspar.agents.sac import SAC, SACConfig, frozen_copy, make_adam, polyak_update
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.networks import DeterministicActor, QNetwork
-from hjspar.training.replay import Batch
+
+if TYPE_CHECKING:
+    from hjspar.training.replay import Batch
 
 CRITIC_FORMAT = "hjspar.safety_critic"
 CRITIC_VERSION = 1
@@ -229,13 +231,31 @@ class SPAR:
     def update_safety(self, batch: Batch, step: int) -> dict[str, float]:
         """One step of the safety critic, one of the safety actor, then their targets."""
         gamma = self.gamma(step)
+        losses = self.update_safety_critic(batch, gamma)
+        losses["safety_actor_loss"] = self.update_safety_actor(batch)
+        tau = self.config.safety_tau
+        for q, target_q in zip(self.safety_critics, self.safety_critic_targets, strict=True):
+            polyak_update(q, target_q, tau)
+        polyak_update(self.safety_actor, self.safety_actor_target, tau)
+        losses["safety_gamma"] = gamma
+        return losses
+
+    def update_safety_critic(self, batch: Batch, gamma: float) -> dict[str, float]:
+        """Regression of Q_S(x, u) onto the safety Bellman target (each critic, if twin)."""
         target = self.safety_target(batch, gamma)
         values = [q(batch.obs, batch.action) for q in self.safety_critics]
         critic_loss = sum(F.mse_loss(v, target) for v in values)
         self.safety_critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.safety_critic_optimizer.step()
+        return {
+            "safety_critic_loss": critic_loss.item(),
+            "safety_q_values": values[0].detach().mean().item(),
+            "safety_target": target.mean().item(),
+        }
 
+    def update_safety_actor(self, batch: Batch) -> float:
+        """Deterministic policy gradient: pi_S ascends Q_S(x, pi_S(x)); the critic stays as it is."""
         critic_params = [p for q in self.safety_critics for p in q.parameters()]
         for p in critic_params:
             p.requires_grad_(False)  # the policy gradient flows into the safety actor only
@@ -245,18 +265,7 @@ class SPAR:
         self.safety_actor_optimizer.step()
         for p in critic_params:
             p.requires_grad_(True)
-
-        tau = self.config.safety_tau
-        for q, target_q in zip(self.safety_critics, self.safety_critic_targets, strict=True):
-            polyak_update(q, target_q, tau)
-        polyak_update(self.safety_actor, self.safety_actor_target, tau)
-        return {
-            "safety_critic_loss": critic_loss.item(),
-            "safety_actor_loss": actor_loss.item(),
-            "safety_q_values": values[0].detach().mean().item(),
-            "safety_target": target.mean().item(),
-            "safety_gamma": gamma,
-        }
+        return actor_loss.item()
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:
         """Algorithm 1's inner loop on one minibatch: performance SAC, then the safety pair."""

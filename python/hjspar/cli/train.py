@@ -100,7 +100,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             config = config_from_args(args)
         trainer = Trainer(config, args.output, resume=args.resume, progress=not args.no_progress)
-        status = trainer.run()
+        try:
+            status = trainer.run()
+        finally:
+            trainer.close()
     except ValueError as err:
         print(f"hjspar-train: error: {err}", file=sys.stderr)
         return 2

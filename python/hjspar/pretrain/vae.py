@@ -110,7 +110,7 @@ def pretrain_vae(
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            total, seen = total + float(loss) * len(x), seen + len(x)
+            total, seen = total + loss.item() * len(x), seen + len(x)
             if time.perf_counter() - start > cfg.time_limit_s:
                 stopped = True
                 break

@@ -431,8 +431,14 @@ class Trainer:
                     break
         self.save_checkpoint()
         progress.close()
-        self.writer.close()
+        self.writer.flush()
         return status
+
+    def close(self) -> None:
+        """Closes the logs and the envs."""
+        self.writer.close()
+        self.env.close()
+        self.eval_env.close()
 
     # --- checkpoints ----------------------------------------------------------------------------
 

@@ -1,0 +1,169 @@
+"""Training at smoke scale on the bundled oval: pretraining, each agent, exact resume, logs."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hjspar.data import collect, open_dataset
+from hjspar.nn.features import FeatureExtractor, load_vae
+from hjspar.pretrain.critic import CriticPretrainConfig, pretrain_critic
+from hjspar.pretrain.simulator_labels import simulator_labels
+from hjspar.pretrain.vae import VAEPretrainConfig, pretrain_vae
+from hjspar.training import ReplayBuffer, TrainConfig, Trainer, preset
+from hjspar.training.trainer import EVAL_COLUMNS
+
+STEPS, CHECKPOINT_AT = 1000, 800
+
+
+@pytest.fixture(scope="module")
+def dataset_dir(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("data") / "oval_saferandom"
+    collect(out, track="oval", value=oval_value, margin=4.2, steps=600, shard_size=250, max_episode_steps=200)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pretrained(dataset_dir: Path, oval_value, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    out = tmp_path_factory.mktemp("pretrained")
+    dataset = open_dataset(dataset_dir)
+    torch.set_num_threads(1)
+    pretrain_vae(
+        dataset, out / "vae.pt", VAEPretrainConfig(frames=200, epochs=1, batch_size=32), log=lambda s: None
+    )
+    extractor = FeatureExtractor.from_file(out / "vae.pt")
+    config = CriticPretrainConfig(epochs=2, actor_epochs=1, simulator_states=20)
+    pretrain_critic(dataset, extractor, out / "critic.pt", config, value=oval_value, log=lambda s: None)
+    return out / "vae.pt", out / "critic.pt"
+
+
+def test_pretraining_writes_weights_figure_and_table3(pretrained: tuple[Path, Path]) -> None:
+    vae_file, critic_file = pretrained
+    assert vae_file.with_suffix(".png").stat().st_size > 0
+    load_vae(vae_file)
+    report = critic_file.with_suffix(".md").read_text()
+    assert "V_S <= 3" in report and "simulator" in report
+    import json
+
+    data = json.loads(critic_file.with_suffix(".json").read_text())
+    assert set(data["table3_hj"]) == {"3", "4", "5"}
+    assert 0 < data["simulator"]["states"] <= 20
+
+
+def test_simulator_labels_kinematic_safe_at_rest_on_centreline(oval_value) -> None:
+    track = oval_value.track
+    xy = track.position(np.array([0.0, 50.0]))
+    heading = np.arctan2(*(track.position(np.array([1.0, 51.0])) - xy)[:, ::-1].T)
+    states = np.column_stack([xy, np.zeros(2), heading])
+    assert not simulator_labels(states, oval_value, horizon_s=1.0).any()
+    off_track = states.copy()
+    off_track[:, :2] += 100.0
+    assert simulator_labels(off_track, oval_value, horizon_s=1.0).all()
+
+
+def _config(agent: str, tmp: Path, oval_value_path: Path, pretrained: tuple[Path, Path]) -> TrainConfig:
+    name = {"spar": "spar", "sac": "sac", "safesac": "safesac"}[agent]
+    fields = dict(
+        track="oval",
+        steps=STEPS,
+        warmup_steps=300,
+        eval_interval=500,
+        eval_max_steps=300,
+        log_interval=250,
+        checkpoint_interval=10_000,
+        device="cpu",
+        vae=str(pretrained[0]),
+        buffer_size=5000,
+        max_episode_steps=400,
+    )
+    if agent == "safesac":
+        fields["value"] = str(oval_value_path)
+    if agent == "spar":
+        fields.update(critic=str(pretrained[1]), value=str(oval_value_path))
+    config = preset(name, **fields)
+    config.sac.batch_size = 64
+    return config
+
+
+@pytest.fixture(scope="module")
+def oval_value_path(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return oval_value.save(tmp_path_factory.mktemp("value") / "oval.hjv")
+
+
+@pytest.mark.parametrize("agent", ["sac", "safesac", "spar"])
+def test_agent_trains_and_resumes_exactly(
+    agent: str, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
+) -> None:
+    config = _config(agent, tmp_path, oval_value_path, pretrained)
+    rundir = tmp_path / "run"
+    trainer = Trainer(config, rundir, progress=False)
+    assert trainer.run(until=CHECKPOINT_AT) == "stopped"
+    shutil.copytree(rundir, tmp_path / "copy")
+    trainer.action_log = []
+    assert trainer.run() == "done"  # the uninterrupted continuation
+    trainer.close()
+
+    resumed = Trainer(config, tmp_path / "copy", resume=True, progress=False)
+    assert resumed.step == CHECKPOINT_AT
+    resumed.action_log = []
+    resumed.run()
+    resumed.close()
+    np.testing.assert_array_equal(np.asarray(resumed.action_log), np.asarray(trainer.action_log))
+    for a, b in zip(
+        trainer.learner.state_dict()["actor" if agent != "spar" else "safety_actor"].values(),
+        resumed.learner.state_dict()["actor" if agent != "spar" else "safety_actor"].values(),
+        strict=True,
+    ):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+    with open(rundir / "eval.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["step"]) for r in rows] == [500, 1000]
+    assert list(rows[0]) == list(EVAL_COLUMNS)
+    for key in ("ECP", "AATS", "interventions_per_km", "violations_per_km"):
+        float(rows[-1][key])
+    assert (rundir / "episodes.csv").exists() and list(rundir.glob("events.out.tfevents.*"))
+    if agent != "sac":
+        assert len(trainer.buffer) == STEPS and trainer.buffer.intervened[: len(trainer.buffer)].any()
+
+
+def test_new_run_refuses_existing_checkpoint(tmp_path: Path) -> None:
+    config = preset("sac", track="oval", steps=20, warmup_steps=10, eval_interval=100, log_interval=10)
+    Trainer(config, tmp_path, progress=False).run()
+    with pytest.raises(ValueError, match="--resume"):
+        Trainer(config, tmp_path, progress=False)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        Trainer(config, tmp_path / "empty", resume=True, progress=False)
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="value"):
+        preset("safesac")
+    with pytest.raises(ValueError, match="critic"):
+        preset("spar")
+    with pytest.raises(ValueError, match="agent"):
+        TrainConfig(agent="ppo")  # type: ignore[arg-type]
+    config = preset("spar_cold", steps=1000)
+    assert TrainConfig.from_dict(config.to_dict()) == config
+
+
+def test_replay_buffer_wraps_and_round_trips(tmp_path: Path) -> None:
+    buffer = ReplayBuffer(capacity=5, obs_dim=3, action_dim=2, seed=1)
+    for i in range(7):
+        buffer.add(np.full(3, i), np.full(2, i), float(i), np.full(3, i + 1), i == 6, 1.0, 0.5, i % 2 == 0)
+    assert len(buffer) == 5 and buffer.position == 2
+    assert sorted(buffer.reward.tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0]
+    buffer.set_reward(1, -3.0)
+    loaded = ReplayBuffer.load(buffer.save(tmp_path / "replay.npz"))
+    for name in ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(buffer, name))
+    assert (loaded.position, loaded.size) == (2, 5)
+    batch = loaded.sample(4)
+    assert batch.obs.shape == (4, 3) and batch.action.dtype == torch.float32
+    with pytest.raises(ValueError, match="replay buffer"):
+        ReplayBuffer.load(tmp_path / "missing.npz")
