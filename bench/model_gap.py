@@ -36,7 +36,7 @@ def driven_lap(track: str, max_steps: int) -> tuple[np.ndarray, np.ndarray, str]
     _, info = env.reset(seed=0)
     actions, states = [], [info["state"]]
     for _ in range(max_steps):
-        action = driver.act(info)
+        action = driver.act(None, info)
         _, _, terminated, truncated, info = env.step(action)
         actions.append(action)
         states.append(info["state"])

@@ -181,7 +181,7 @@ def test_the_classical_driver_laps_the_oval(oval_csv: str, dynamics: str) -> Non
     recorder = EpisodeRecorder()
     recorder.start(info)
     for _ in range(2000):
-        _, _, terminated, truncated, info = env.step(driver.act(info))
+        _, _, terminated, truncated, info = env.step(driver.act(None, info))
         recorder.add(info)
         if terminated or truncated:
             break
@@ -200,7 +200,7 @@ def test_the_classical_driver_beats_l2rs_mpc_on_thruxton() -> None:
     _, info = env.reset(seed=0)
     worst_corners = 0
     for _ in range(5000):
-        _, _, terminated, truncated, info = env.step(driver.act(info))
+        _, _, terminated, truncated, info = env.step(driver.act(None, info))
         worst_corners = max(worst_corners, info["corners_off"])
         if terminated or truncated:
             break

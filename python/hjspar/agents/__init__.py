@@ -1,5 +1,20 @@
-"""Driving agents. ``classical``: the pure-pursuit baseline (the paper's MPC row)."""
+"""Driving agents, all with ``act(observation, info, deterministic=False)`` (``base.Agent``).
 
+- ``random``: Random (uniform in L2R's exploration range) and SafeRandom (Random inside the HJ
+  shield), the paper's Table 1 baselines;
+- ``classical``: the pure-pursuit baseline (the paper's MPC row).
+"""
+
+from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW, Agent
 from hjspar.agents.classical import PurePursuitDriver, speed_profile
+from hjspar.agents.random import RandomAgent, safe_random
 
-__all__ = ["PurePursuitDriver", "speed_profile"]
+__all__ = [
+    "EXPLORATION_HIGH",
+    "EXPLORATION_LOW",
+    "Agent",
+    "PurePursuitDriver",
+    "RandomAgent",
+    "safe_random",
+    "speed_profile",
+]

@@ -54,8 +54,8 @@ def speed_profile(
 class PurePursuitDriver:
     """Pure pursuit on a track's centreline with a curvature speed profile.
 
-    Call ``act(info)`` with the env's ``info`` (it reads ``state`` = [x, y, v, psi] and ``s``);
-    it returns the normalised action [steer, accel].
+    Call ``act(observation, info)`` with the env's ``info`` (it reads ``state`` = [x, y, v, psi]
+    and ``s``; the observation is not used); it returns the normalised action [steer, accel].
 
     Attributes:
         track: the C++ track (``env.unwrapped.track``).
@@ -105,7 +105,7 @@ class PurePursuitDriver:
     def target_speed(self, s: float) -> float:
         return float(self.profile[int(round((s % self._length) / self._ds)) % len(self.profile)])
 
-    def act(self, info: Mapping[str, Any]) -> np.ndarray:
+    def act(self, observation: Any, info: Mapping[str, Any], deterministic: bool = True) -> np.ndarray:
         x, y, v, psi = (float(c) for c in info["state"])
         s = float(info["s"])
         lookahead = max(self.min_lookahead, self.lookahead_time * v)
