@@ -79,9 +79,8 @@ def clip_learner_action(action: np.ndarray, clip_accel: bool = True) -> np.ndarr
 
 @torch.no_grad()
 def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
-    """target <- tau * online + (1 - tau) * target."""
-    for p, tp in zip(online.parameters(), target.parameters(), strict=True):
-        tp.mul_(1.0 - tau).add_(p, alpha=tau)
+    """target <- tau * online + (1 - tau) * target, as one fused lerp over all tensors."""
+    torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
 
 
 def make_adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:

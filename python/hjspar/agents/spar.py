@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -131,7 +132,7 @@ def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Reads a file of :func:`save_safety_critic`: keys ``critic``, ``actor`` (or None), ``info``."""
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as err:
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
         raise ValueError(f"{path}: not a readable safety critic file ({err})") from err
     if not isinstance(payload, dict) or payload.get("format") != CRITIC_FORMAT:
         raise ValueError(f"{path}: not an hjspar safety critic file (expected format {CRITIC_FORMAT!r})")

@@ -8,6 +8,7 @@ speed encoder then makes the paper's 40-d feature (``hjspar.nn.networks``).
 from __future__ import annotations
 
 import os
+import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -54,7 +55,7 @@ def load_vae(path: str | os.PathLike[str], device: torch.device | str = "cpu") -
     """Reads a file of :func:`save_vae` (``hjspar-pretrain vae``), in eval mode."""
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as err:
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
         raise ValueError(f"{path}: not a readable VAE file ({err})") from err
     if not isinstance(payload, dict) or payload.get("format") != VAE_FORMAT:
         raise ValueError(f"{path}: not an hjspar VAE file (expected format {VAE_FORMAT!r})")

@@ -16,6 +16,8 @@ Deviations from Table 2 as printed:
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 from torch.distributions import Normal
@@ -31,6 +33,7 @@ SPEED_SCALE = 20.0  # m/s
 ACTOR_HIDDEN = (64, 64, 32)
 REGRESSOR_HIDDEN = (32, 64, 64, 32, 32)
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+LOG_2 = math.log(2.0)
 
 __all__ = [
     "ACTION_DIM",

@@ -19,6 +19,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import pickle
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -29,7 +30,8 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
-from hjspar.agents.sac import LEARNER_ACCEL_MIN, SAC
+from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW
+from hjspar.agents.sac import SAC
 from hjspar.agents.spar import SPAR
 from hjspar.envs.racing_env import RacingEnv
 from hjspar.metrics import EpisodeRecorder, interventions_per_km, violations_per_km
@@ -73,8 +75,6 @@ EPISODE_COLUMNS = (
     "violation",
     "termination",
 )
-EXPLORATION_LOW = np.array([-1.0, LEARNER_ACCEL_MIN], dtype=np.float32)
-EXPLORATION_HIGH = np.array([1.0, 1.0], dtype=np.float32)
 
 __all__ = ["Trainer", "f1_scores", "make_env"]
 
@@ -476,7 +476,7 @@ class Trainer:
         path = self.checkpoint_dir / "state.pt"
         try:
             state = torch.load(path, map_location="cpu", weights_only=False)
-        except (OSError, RuntimeError, EOFError) as err:
+        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
             raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
         if state.get("format") != CHECKPOINT_FORMAT or state.get("version") != CHECKPOINT_VERSION:
             raise ValueError(f"{path}: not an hjspar training checkpoint of version {CHECKPOINT_VERSION}")

@@ -1,0 +1,121 @@
+"""SPAR's networks (Table 2, made to close) and the frozen-VAE feature extractor."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hjspar.nn import (
+    FEATURE_DIM,
+    OBSERVATION_DIM,
+    VAE,
+    DeterministicActor,
+    FeatureExtractor,
+    QNetwork,
+    SquashedGaussianActor,
+    vae_loss,
+)
+from hjspar.nn.features import load_vae, save_vae, select_device
+from hjspar.nn.vae import HIDDEN_DIM
+
+
+def test_vae_closes_on_the_spar_crop() -> None:
+    vae = VAE()
+    x = torch.rand(3, 3, 42, 144)
+    reconstruction, mu, log_var = vae(x)
+    assert reconstruction.shape == x.shape
+    assert mu.shape == log_var.shape == (3, 32)
+    assert HIDDEN_DIM == 4608 and vae.mu.in_features == 4608
+    assert [m.out_channels for m in vae.encoder if isinstance(m, torch.nn.Conv2d)] == [32, 64, 128, 256]
+    assert reconstruction.min().item() >= 0 and reconstruction.max().item() <= 1  # sigmoid output
+    with pytest.raises(ValueError, match="42, 144"):
+        vae.encode(torch.rand(1, 3, 32, 144))
+
+
+def test_vae_learns_a_batch() -> None:
+    torch.manual_seed(0)
+    vae = VAE()
+    x = torch.rand(8, 3, 42, 144)
+    optimizer = torch.optim.Adam(vae.parameters(), lr=1e-3)
+    losses = []
+    for _ in range(15):
+        loss, _, _ = vae_loss(x, *vae(x))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    assert losses[-1] < losses[0]
+
+
+def test_table2_shapes_of_actors_and_critic() -> None:
+    obs = torch.randn(5, OBSERVATION_DIM)
+    q = QNetwork()
+    assert q(obs, torch.zeros(5, 2)).shape == (5,)
+    assert q.regressor[0].in_features == 42  # 32 latent + 8 encoded speed + 2 action
+    widths = [m.out_features for m in q.regressor if isinstance(m, torch.nn.Linear)]
+    assert widths == [32, 64, 64, 32, 32, 1]
+    assert [m.out_features for m in q.speed_encoder.net if isinstance(m, torch.nn.Linear)] == [8, 8]
+    actor = SquashedGaussianActor()
+    assert actor.trunk[0].in_features == FEATURE_DIM == 40
+    action, log_prob = actor(obs)
+    assert action.shape == (5, 2) and log_prob.shape == (5,)
+    assert torch.all(action.abs() <= 1) and torch.all(torch.isfinite(log_prob))
+    mean_1, _ = actor(obs, deterministic=True)
+    mean_2, _ = actor(obs, deterministic=True)
+    torch.testing.assert_close(mean_1, mean_2)
+    safe = DeterministicActor()(obs)
+    assert safe.shape == (5, 2) and torch.all(safe.abs() <= 1)
+    with pytest.raises(ValueError, match="latent \\+ speed"):
+        q(torch.randn(5, 40), torch.zeros(5, 2))
+    with pytest.raises(ValueError, match="action"):
+        q(obs, torch.zeros(5, 3))
+
+
+def test_squashed_gaussian_log_prob_matches_change_of_variables() -> None:
+    torch.manual_seed(0)
+    actor = SquashedGaussianActor()
+    obs = torch.randn(4, OBSERVATION_DIM)
+    torch.manual_seed(1)
+    action, log_prob = actor(obs)
+    # Recompute: log N(u) - sum log(1 - tanh(u)^2) with u = atanh(action).
+    h = actor.trunk(actor.speed_encoder(obs))
+    mu, log_std = actor.mu_layer(h), actor.log_std_layer(h).clamp(-20, 2)
+    u = torch.atanh(action.clamp(-1 + 1e-6, 1 - 1e-6))
+    expected = torch.distributions.Normal(mu, log_std.exp()).log_prob(u).sum(1)
+    expected = expected - torch.log(1 - action.pow(2) + 1e-12).sum(1)
+    torch.testing.assert_close(log_prob, expected, rtol=1e-3, atol=1e-3)
+
+
+def test_feature_extractor_and_vae_file_round_trip(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    vae = VAE()
+    extractor = FeatureExtractor(vae)
+    frames = np.random.default_rng(0).integers(0, 256, size=(3, 144, 192, 3), dtype=np.uint8)
+    speeds = np.array([0.0, 5.0, 20.0], np.float32)
+    features = extractor.encode_frames(frames, speeds)
+    assert features.shape == (3, OBSERVATION_DIM) and features.dtype == np.float32
+    np.testing.assert_array_equal(features[:, -1], speeds)
+    single = extractor.observation({"image": frames[1], "speed": np.array([5.0], np.float32)})
+    np.testing.assert_allclose(single, features[1], atol=1e-5)
+    assert not any(p.requires_grad for p in extractor.vae.parameters())  # frozen
+
+    path = save_vae(vae, tmp_path / "vae.pt", {"epochs": 0})
+    again = FeatureExtractor(load_vae(path)).encode_frames(frames, speeds)
+    np.testing.assert_allclose(again, features, atol=1e-6)
+    (tmp_path / "bad.pt").write_bytes(b"not a torch file")
+    with pytest.raises(ValueError, match="bad.pt"):
+        load_vae(tmp_path / "bad.pt")
+    with pytest.raises(ValueError, match="frames"):
+        extractor.encode_frames(frames[:, :100], speeds)
+    with pytest.raises(ValueError, match="speeds"):
+        extractor.encode_frames(frames, speeds[:2])
+
+
+def test_device_selection() -> None:
+    assert select_device("cpu").type == "cpu"
+    assert select_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="device"):
+        select_device("not-a-device")

@@ -1,0 +1,68 @@
+"""SAC: action clipping, target updates, and that the critic learns a known return."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from hjspar.agents import SAC, SACConfig
+from hjspar.agents.sac import LEARNER_ACCEL_MIN, clip_learner_action, polyak_update
+from hjspar.nn import OBSERVATION_DIM, QNetwork
+from hjspar.training.replay import ReplayBuffer
+
+
+def test_learner_accel_clipped_as_released() -> None:
+    out = clip_learner_action(np.array([-1.0, -1.0]))
+    np.testing.assert_allclose(out, [-1.0, LEARNER_ACCEL_MIN])
+    np.testing.assert_allclose(clip_learner_action(np.array([0.5, -1.0]), clip_accel=False), [0.5, -1.0])
+    torch.manual_seed(0)
+    sac = SAC()
+    rng = np.random.default_rng(0)
+    actions = np.array([sac.act_features(rng.normal(size=OBSERVATION_DIM)) for _ in range(50)])
+    assert actions[:, 1].min() >= LEARNER_ACCEL_MIN and np.abs(actions).max() <= 1
+    assert actions.dtype == np.float32
+
+
+def test_polyak_update() -> None:
+    online, target = QNetwork(), QNetwork()
+    before = [p.clone() for p in target.parameters()]
+    polyak_update(online, target, 0.25)
+    for b, o, t in zip(before, online.parameters(), target.parameters(), strict=True):
+        torch.testing.assert_close(t, 0.75 * b + 0.25 * o)
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ValueError, match="tau"):
+        SACConfig(tau=0.0)
+    with pytest.raises(ValueError, match="gamma"):
+        SACConfig(gamma=1.0)
+    with pytest.raises(ValueError, match="lr"):
+        SACConfig(lr=-1.0)
+
+
+def test_critic_learns_terminal_reward_and_alpha_tunes() -> None:
+    """With done = 1 everywhere the target is the reward: Q must fit r = obs[0]."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    buffer = ReplayBuffer(512, OBSERVATION_DIM, 2, seed=0)
+    for _ in range(512):
+        obs = rng.normal(size=OBSERVATION_DIM).astype(np.float32)
+        buffer.add(obs, rng.uniform(-1, 1, 2), float(obs[0]), obs, True, 1.0, 1.0)
+    sac = SAC(SACConfig(lr=3e-3, batch_size=128, autotune_alpha=True))
+    first = sac.update(buffer.sample(128))
+    for _ in range(150):
+        last = sac.update(buffer.sample(128))
+    assert last["qf1_loss"] < 0.3 * first["qf1_loss"]
+    assert last["alpha"] != pytest.approx(0.2)  # tuned away from its initial value
+    state = sac.state_dict()
+    other = SAC(SACConfig(autotune_alpha=True))
+    other.load_state_dict(state)
+    obs = torch.randn(4, OBSERVATION_DIM)
+    torch.testing.assert_close(other.q1(obs, torch.zeros(4, 2)), sac.q1(obs, torch.zeros(4, 2)))
+    assert other.alpha == pytest.approx(sac.alpha)
+
+
+def test_act_needs_a_feature_extractor() -> None:
+    with pytest.raises(ValueError, match="feature extractor"):
+        SAC().act({"image": np.zeros((144, 192, 3), np.uint8), "speed": np.zeros(1)}, {})
