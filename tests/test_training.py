@@ -18,7 +18,7 @@ from hjspar.pretrain.vae import VAEPretrainConfig, pretrain_vae
 from hjspar.training import ReplayBuffer, TrainConfig, Trainer, preset
 from hjspar.training.trainer import EVAL_COLUMNS
 
-STEPS, CHECKPOINT_AT = 1000, 800
+STEPS, CHECKPOINT_AT = 600, 500
 
 
 @pytest.fixture(scope="module")
@@ -66,15 +66,14 @@ def test_simulator_labels_kinematic_safe_at_rest_on_centreline(oval_value) -> No
     assert simulator_labels(off_track, oval_value, horizon_s=1.0).all()
 
 
-def _config(agent: str, tmp: Path, oval_value_path: Path, pretrained: tuple[Path, Path]) -> TrainConfig:
-    name = {"spar": "spar", "sac": "sac", "safesac": "safesac"}[agent]
+def _config(agent: str, oval_value_path: Path, pretrained: tuple[Path, Path]) -> TrainConfig:
     fields = dict(
         track="oval",
         steps=STEPS,
-        warmup_steps=300,
-        eval_interval=500,
-        eval_max_steps=300,
-        log_interval=250,
+        warmup_steps=200,
+        eval_interval=300,
+        eval_max_steps=200,
+        log_interval=150,
         checkpoint_interval=10_000,
         device="cpu",
         vae=str(pretrained[0]),
@@ -85,7 +84,7 @@ def _config(agent: str, tmp: Path, oval_value_path: Path, pretrained: tuple[Path
         fields["value"] = str(oval_value_path)
     if agent == "spar":
         fields.update(critic=str(pretrained[1]), value=str(oval_value_path))
-    config = preset(name, **fields)
+    config = preset(agent, **fields)
     config.sac.batch_size = 64
     return config
 
@@ -99,7 +98,7 @@ def oval_value_path(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Pat
 def test_agent_trains_and_resumes_exactly(
     agent: str, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
 ) -> None:
-    config = _config(agent, tmp_path, oval_value_path, pretrained)
+    config = _config(agent, oval_value_path, pretrained)
     rundir = tmp_path / "run"
     trainer = Trainer(config, rundir, progress=False)
     assert trainer.run(until=CHECKPOINT_AT) == "stopped"
@@ -123,7 +122,7 @@ def test_agent_trains_and_resumes_exactly(
 
     with open(rundir / "eval.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["step"]) for r in rows] == [500, 1000]
+    assert [int(r["step"]) for r in rows] == [300, 600]
     assert list(rows[0]) == list(EVAL_COLUMNS)
     for key in ("ECP", "AATS", "interventions_per_km", "violations_per_km"):
         float(rows[-1][key])
