@@ -37,7 +37,7 @@ def pretrained(dataset_dir: Path, oval_value, tmp_path_factory: pytest.TempPathF
         dataset, out / "vae.pt", VAEPretrainConfig(frames=200, epochs=1, batch_size=32), log=lambda s: None
     )
     extractor = FeatureExtractor.from_file(out / "vae.pt")
-    config = CriticPretrainConfig(epochs=2, actor_epochs=1, simulator_states=20)
+    config = CriticPretrainConfig(epochs=2, actor_epochs=1, simulator_states=20, max_records=500)
     pretrain_critic(dataset, extractor, out / "critic.pt", config, value=oval_value, log=lambda s: None)
     return out / "vae.pt", out / "critic.pt"
 

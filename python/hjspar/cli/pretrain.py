@@ -45,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     critic.add_argument("--epochs", type=int, default=10)
     critic.add_argument("--actor-epochs", type=int, default=10, help="safety actor warm start (0: none)")
-    critic.add_argument("--simulator-states", type=int, default=2000)
+    critic.add_argument("--simulator-states", type=int, default=2000, help="0: no simulator labels")
+    critic.add_argument("--records", type=int, help="a random subset of this many records (default: all)")
 
     for sp in (vae, critic):
         sp.add_argument("--seed", type=int, default=0)
@@ -88,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                 epochs=args.epochs,
                 actor_epochs=args.actor_epochs,
                 simulator_states=args.simulator_states,
+                max_records=args.records,
                 seed=args.seed,
             )
             pretrain_critic(dataset, FeatureExtractor.from_file(args.vae, device), args.output, config, value)

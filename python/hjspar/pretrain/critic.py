@@ -57,6 +57,7 @@ class CriticPretrainConfig:
     batch_size: int = 256
     lr: float = 1e-3
     validation_fraction: float = 0.1
+    max_records: int | None = None
     simulator_states: int = 2000
     simulator_horizon_s: float = 5.0
     seed: int = 0
@@ -79,22 +80,28 @@ def _vae_fingerprint(extractor: FeatureExtractor) -> str:
 def encode_dataset(
     dataset: Any,
     extractor: FeatureExtractor,
+    rows: np.ndarray | None = None,
     cache: Path | None = None,
     chunk: int = 4096,
     log: Callable[[str], None] = print,
 ) -> np.ndarray:
-    """(N, 33) observation vectors of every record, from the cache when it matches."""
-    key = f"{_vae_fingerprint(extractor)}:{len(dataset)}"
+    """(len(rows), 33) observation vectors of the given records (all by default), from the cache
+    when it was made by the same VAE from the same records."""
+    rows = np.arange(len(dataset)) if rows is None else np.asarray(rows)
+    digest = hashlib.sha1(rows.astype(np.int64).tobytes()).hexdigest()
+    key = f"{_vae_fingerprint(extractor)}:{len(dataset)}:{digest}"
     if cache is not None and cache.exists():
         with np.load(cache, allow_pickle=False) as data:
             if str(data["key"]) == key:
                 log(f"features: reusing {cache}")
                 return data["obs"]
-    obs = np.empty((len(dataset), 33), np.float32)
-    for start in range(0, len(dataset), chunk):
-        stop = min(start + chunk, len(dataset))
-        obs[start:stop] = extractor.encode_crops(dataset["image"][start:stop], dataset["speed"][start:stop])
-        log(f"features: encoded {stop}/{len(dataset)} frames")
+    obs = np.empty((len(rows), 33), np.float32)
+    for start in range(0, len(rows), chunk):
+        block = rows[start : start + chunk]
+        obs[start : start + len(block)] = extractor.encode_crops(
+            dataset["image"][block], dataset["speed"][block]
+        )
+        log(f"features: encoded {start + len(block)}/{len(rows)} frames")
     if cache is not None:
         with atomic_write(cache) as f:
             np.savez(f, obs=obs, key=np.array(key))
@@ -174,16 +181,20 @@ def pretrain_critic(
     output = Path(output)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    obs_all = encode_dataset(dataset, extractor, output.with_suffix(".features.npz"), log=log)
-    hj = dataset["hj_value"][:].astype(np.float32)
-    stepped = ~dataset["final"][:] & np.isfinite(hj)  # records a step (an action) was taken from
-    held_out = split_by_episode(dataset["episode"][:], cfg.validation_fraction, rng)
-    train_rows, test_rows = np.flatnonzero(stepped & ~held_out), np.flatnonzero(stepped & held_out)
+    hj_all = dataset["hj_value"][:].astype(np.float32)
+    # The records a step (an action) was taken from, with a finite value; a random subset of them.
+    rows = np.flatnonzero(~dataset["final"][:] & np.isfinite(hj_all))
+    if cfg.max_records is not None and len(rows) > cfg.max_records:
+        rows = np.sort(rng.choice(rows, size=cfg.max_records, replace=False))
+    obs_rows = encode_dataset(dataset, extractor, rows, output.with_suffix(".features.npz"), log=log)
+    hj = hj_all[rows]
+    held_out = split_by_episode(dataset["episode"][rows], cfg.validation_fraction, rng)
+    train_rows, test_rows = np.flatnonzero(~held_out), np.flatnonzero(held_out)  # into ``rows``
     log(f"critic: {len(train_rows)} training records, {len(test_rows)} held out")
 
-    obs = torch.as_tensor(obs_all)
-    actions = torch.as_tensor(dataset["action"][:].astype(np.float32))
-    safe_actions = torch.as_tensor(dataset["safe_action"][:].astype(np.float32))
+    obs = torch.as_tensor(obs_rows)
+    actions = torch.as_tensor(dataset["action"][rows].astype(np.float32))
+    safe_actions = torch.as_tensor(dataset["safe_action"][rows].astype(np.float32))
     values = torch.as_tensor(hj)
     train = torch.as_tensor(train_rows)
 
@@ -228,7 +239,7 @@ def pretrain_critic(
         },
     }
     if value is not None and cfg.simulator_states > 0:
-        report.update(_simulator_report(critic, actor, obs, dataset, test_rows, value, cfg, rng, log))
+        report.update(_simulator_report(critic, actor, obs, dataset, rows, test_rows, value, cfg, rng, log))
     save_safety_critic(
         critic,
         actor if cfg.actor_epochs > 0 else None,
@@ -244,6 +255,7 @@ def _simulator_report(
     actor: DeterministicActor,
     obs: torch.Tensor,
     dataset: Any,
+    rows: np.ndarray,
     test_rows: np.ndarray,
     value: Any,
     cfg: CriticPretrainConfig,
@@ -252,17 +264,17 @@ def _simulator_report(
 ) -> dict[str, Any]:
     from hjspar.pretrain.simulator_labels import simulator_labels
 
-    rows = np.sort(rng.choice(test_rows, size=min(cfg.simulator_states, len(test_rows)), replace=False))
-    states = dataset["state"][rows]
-    log(f"simulator labels: rolling out the HJ safe controller from {len(rows)} held-out states")
-    fails = simulator_labels(states, value, cfg.simulator_horizon_s)
-    x = obs[torch.as_tensor(rows)]
+    picked = np.sort(rng.choice(test_rows, size=min(cfg.simulator_states, len(test_rows)), replace=False))
+    records = rows[picked]
+    log(f"simulator labels: rolling out the HJ safe controller from {len(records)} held-out states")
+    fails = simulator_labels(dataset["state"][records], value, cfg.simulator_horizon_s)
+    x = obs[torch.as_tensor(picked)]
     with torch.no_grad():
         v_critic = critic(x, actor(x)).numpy()
-    hj = dataset["hj_value"][rows].astype(np.float32)
+    hj = dataset["hj_value"][records].astype(np.float32)
     return {
         "simulator": {
-            "states": len(rows),
+            "states": len(records),
             "failures": int(fails.sum()),
             "horizon_s": cfg.simulator_horizon_s,
             "critic": classification_table(v_critic, fails),
