@@ -72,7 +72,8 @@ def crops_to_tensor(crops: np.ndarray, device: torch.device) -> torch.Tensor:
             f"got {crops.dtype} {crops.shape}"
         )
     t = torch.from_numpy(np.ascontiguousarray(crops)).to(device)
-    return t.permute(0, 3, 1, 2).float().div_(255.0)
+    # contiguous NCHW: a permuted (channels-last strided) input makes every conv about 2x slower
+    return t.permute(0, 3, 1, 2).contiguous().float().div_(255.0)
 
 
 class FeatureExtractor:

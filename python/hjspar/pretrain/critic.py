@@ -239,7 +239,9 @@ def pretrain_critic(
         },
     }
     if value is not None and cfg.simulator_states > 0:
-        report.update(_simulator_report(critic, actor, obs, dataset, rows, test_rows, value, cfg, rng, log))
+        report.update(
+            _simulator_report(critic, actor, extractor, dataset, rows, test_rows, value, cfg, rng, log)
+        )
     save_safety_critic(
         critic,
         actor if cfg.actor_epochs > 0 else None,
@@ -253,7 +255,7 @@ def pretrain_critic(
 def _simulator_report(
     critic: QNetwork,
     actor: DeterministicActor,
-    obs: torch.Tensor,
+    extractor: FeatureExtractor,
     dataset: Any,
     rows: np.ndarray,
     test_rows: np.ndarray,
@@ -262,21 +264,27 @@ def _simulator_report(
     rng: np.random.Generator,
     log: Callable[[str], None],
 ) -> dict[str, Any]:
-    from hjspar.pretrain.simulator_labels import simulator_labels
+    """Scores against the true car at held-out states pushed off the dataset's (safe)
+    distribution, each rendered afresh by the env's camera at its new pose."""
+    from hjspar.envs.racing_env import RacingEnv
+    from hjspar.pretrain.simulator_labels import perturb_states, render_crops, simulator_labels
 
     picked = np.sort(rng.choice(test_rows, size=min(cfg.simulator_states, len(test_rows)), replace=False))
-    records = rows[picked]
-    log(f"simulator labels: rolling out the HJ safe controller from {len(records)} held-out states")
-    fails = simulator_labels(dataset["state"][records], value, cfg.simulator_horizon_s)
-    x = obs[torch.as_tensor(picked)]
+    states = perturb_states(dataset["state"][rows[picked]], rng)
+    log(f"simulator labels: rolling out the HJ safe controller from {len(states)} perturbed held-out states")
+    fails = simulator_labels(states, value, cfg.simulator_horizon_s)
+    env = RacingEnv(track=dataset.metadata.get("track", "thruxton"))
+    x = torch.as_tensor(extractor.encode_crops(render_crops(env, states), states[:, 2]))
+    env.close()
     with torch.no_grad():
         v_critic = critic(x, actor(x)).numpy()
-    hj = dataset["hj_value"][records].astype(np.float32)
+    hj = np.nan_to_num(value.interpolate(states), nan=-1.0)
     return {
         "simulator": {
-            "states": len(records),
+            "states": len(states),
             "failures": int(fails.sum()),
             "horizon_s": cfg.simulator_horizon_s,
+            "perturbation": "speed + U(0, 20) m/s, heading + N(0, 0.25) rad, lateral + N(0, 2) m",
             "critic": classification_table(v_critic, fails),
             "hj_value": classification_table(hj, fails),
         }
@@ -309,8 +317,9 @@ def write_report(report: dict[str, Any], output: Path) -> None:
     if "simulator" in report:
         sim = report["simulator"]
         lines += [
-            f"Simulator labels: {sim['failures']} of {sim['states']} held-out states lose the car "
-            f"under the HJ safe controller on the true dynamics within {sim['horizon_s']:g} s.",
+            f"Simulator labels: {sim['failures']} of {sim['states']} perturbed held-out states "
+            f"({sim['perturbation']}) lose the car under the HJ safe controller on the true dynamics "
+            f"within {sim['horizon_s']:g} s.",
             "",
         ]
         lines += _markdown_table(sim["critic"], "V_S(x) = Q_S(x, pi_S(x)) vs simulator") + [""]

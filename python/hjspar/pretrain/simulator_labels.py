@@ -19,7 +19,7 @@ import numpy as np
 from hjspar import vehicle
 from hjspar._native import core
 
-__all__ = ["footprint_corners_off", "simulator_labels"]
+__all__ = ["footprint_corners_off", "perturb_states", "render_crops", "simulator_labels"]
 
 OUT_OF_BOUNDS_CORNERS = 2  # L2R: 2 or more footprint corners off the drivable area
 
@@ -34,6 +34,36 @@ def footprint_corners_off(track: object, states: np.ndarray) -> np.ndarray:
     corners = np.stack([x, y], axis=-1).reshape(-1, 2)
     distance = np.asarray(track.signed_distance(corners)).reshape(len(states), 4)  # type: ignore[attr-defined]
     return np.sum(distance < 0, axis=1)
+
+
+def perturb_states(
+    states: np.ndarray,
+    rng: np.random.Generator,
+    extra_speed: tuple[float, float] = (0.0, 20.0),
+    heading_sd: float = 0.25,
+    lateral_sd: float = 2.0,
+) -> np.ndarray:
+    """States moved off a (safe) dataset's distribution: faster by U(extra_speed) m/s, turned by
+    N(0, heading_sd) rad, shifted sideways by N(0, lateral_sd) m. A SafeRandom dataset holds
+    almost only safe states; these give the simulator labels both classes."""
+    out = np.array(states, dtype=np.float64, copy=True)
+    n = len(out)
+    shift = rng.normal(0.0, lateral_sd, n)
+    out[:, 0] -= np.sin(out[:, 3]) * shift
+    out[:, 1] += np.cos(out[:, 3]) * shift
+    out[:, 2] += rng.uniform(*extra_speed, n)
+    out[:, 3] = np.remainder(out[:, 3] + rng.normal(0.0, heading_sd, n) + np.pi, 2 * np.pi) - np.pi
+    return out
+
+
+def render_crops(env: object, states: np.ndarray) -> np.ndarray:
+    """SPAR crops (N, 42, 144, 3) of the env's front camera at states (N, 4): what the car would
+    see there (``env`` a ``RacingEnv`` of the circuit, for its scene and camera)."""
+    from hjspar.data import spar_crop
+
+    camera = core.sim.Camera(env.camera_options)  # type: ignore[attr-defined]
+    frames = np.stack([camera.render(env.scene, x, y, psi) for x, y, _, psi in states])  # type: ignore[attr-defined]
+    return spar_crop(frames)
 
 
 def simulator_labels(

@@ -111,6 +111,8 @@ def pretrain_vae(
             loss.backward()
             optimizer.step()
             total, seen = total + loss.item() * len(x), seen + len(x)
+            if (i // cfg.batch_size) % 50 == 49:
+                log(f"VAE epoch {epoch + 1}: {seen}/{len(train)} frames, loss {total / seen:.1f} per frame")
             if time.perf_counter() - start > cfg.time_limit_s:
                 stopped = True
                 break
