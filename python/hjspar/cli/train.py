@@ -107,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"hjspar-train: error: {err}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # before the loop took over Ctrl-C (setup, resume replay)
+        print("hjspar-train: interrupted before training started; nothing was changed", file=sys.stderr)
+        return 130
     if status == "interrupted":
         print(
             f"hjspar-train: interrupted at step {trainer.step}; checkpoint saved, continue with --resume",

@@ -302,8 +302,9 @@ class Trainer:
 
     # --- evaluation -----------------------------------------------------------------------------
 
-    def evaluate(self) -> dict[str, Any]:
-        """One deterministic lap from the start line on the eval env; appends to eval.csv."""
+    def evaluate(self) -> dict[str, Any] | None:
+        """One deterministic lap from the start line on the eval env; appends to eval.csv.
+        Returns None (nothing recorded) when Ctrl-C cuts it short."""
         env = self.eval_env
         obs, info = env.reset(seed=self.config.seed)
         recorder = EpisodeRecorder()
@@ -327,6 +328,8 @@ class Trainer:
             position = new_position
             reward, length, interventions = reward + r, length + 1, interventions + int(intervened)
             done = terminated or truncated
+            if self._stop_requested:
+                return None
         metrics = recorder.metrics(env.unwrapped.centreline_points, env.unwrapped.track_length)
         violation = int(bool(info["violation"]))
         row: dict[str, Any] = {"step": self.step, **metrics}
@@ -413,11 +416,13 @@ class Trainer:
         window_start, window_step = time.perf_counter(), self.step
         status = "done" if stop_at == cfg.steps else "stopped"
         with self._stop_on_interrupt():
-            while self.step < stop_at:
+            if self._evaluation_due():  # one an interruption cut short
+                self.evaluate()
+            while self.step < stop_at and not self._stop_requested:
                 self.train_step()
                 if on_step is not None:
                     on_step(self)
-                if self.step % cfg.eval_interval == 0:
+                if self._evaluation_due():
                     self.evaluate()
                 if self.step % cfg.log_interval == 0:
                     now = time.perf_counter()
@@ -426,13 +431,16 @@ class Trainer:
                     window_start, window_step = now, self.step
                 if self.step % cfg.checkpoint_interval == 0 and self.step < stop_at:
                     self.save_checkpoint()
-                if self._stop_requested:
-                    status = "interrupted"
-                    break
-        self.save_checkpoint()
+            if self._stop_requested:
+                status = "interrupted"
+            self.save_checkpoint()  # inside: a second Ctrl-C cannot cut it short
         progress.close()
         self.writer.flush()
         return status
+
+    def _evaluation_due(self) -> bool:
+        done = bool(self.eval_rows) and self.eval_rows[-1]["step"] == self.step
+        return self.step > 0 and self.step % self.config.eval_interval == 0 and not done
 
     def close(self) -> None:
         """Closes the logs and the envs."""
