@@ -16,6 +16,7 @@ from hjspar.pretrain.critic import CriticPretrainConfig, pretrain_critic
 from hjspar.pretrain.simulator_labels import simulator_labels
 from hjspar.pretrain.vae import VAEPretrainConfig, pretrain_vae
 from hjspar.training import ReplayBuffer, TrainConfig, Trainer, preset
+from hjspar.training.plots import plot_run
 from hjspar.training.trainer import EVAL_COLUMNS
 
 STEPS, CHECKPOINT_AT = 600, 500
@@ -127,6 +128,7 @@ def test_agent_trains_and_resumes_exactly(
     for key in ("ECP", "AATS", "interventions_per_km", "violations_per_km"):
         float(rows[-1][key])
     assert (rundir / "episodes.csv").exists() and list(rundir.glob("events.out.tfevents.*"))
+    assert plot_run(rundir).stat().st_size > 0
     if agent != "sac":
         assert len(trainer.buffer) == STEPS and trainer.buffer.intervened[: len(trainer.buffer)].any()
 
