@@ -42,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR: Q_S(x, pi_S(x)) <= eps (default) or Algorithm 1's Q_S(x, u) < eps",
     )
     p.add_argument("--eval-interval", type=int)
+    p.add_argument("--eval-max-steps", type=int, help="step limit of an evaluation lap (default 50000)")
     p.add_argument("--checkpoint-interval", type=int)
     p.add_argument("--warmup-steps", type=int)
     p.add_argument("--dynamics", choices=("dynamic", "kinematic"))
@@ -68,6 +69,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "steps",
         "seed",
         "eval_interval",
+        "eval_max_steps",
         "checkpoint_interval",
         "warmup_steps",
         "dynamics",

@@ -95,7 +95,7 @@ class SquashedGaussianActor(nn.Module):
         h = self.trunk(self.speed_encoder(observation))
         mu = self.mu_layer(h)
         log_std = torch.clamp(self.log_std_layer(h), LOG_STD_MIN, LOG_STD_MAX)
-        dist = Normal(mu, log_std.exp())
+        dist = Normal(mu, log_std.exp(), validate_args=False)  # checks cost more than the math here
         pre_tanh = mu if deterministic else dist.rsample()
         action = torch.tanh(pre_tanh)
         if not with_log_prob:
