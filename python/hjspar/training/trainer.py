@@ -1,7 +1,7 @@
 """The training loop of SAC, SafeSAC and SPAR (one update per environment step after warm-up).
 
-Per step: encode nothing new (the current observation vector is kept from the last step), pick
-the action (uniform exploration during warm-up, then the learner's), let the safety layer
+Per step: pick the action for the current observation vector (encoded once, at the previous
+step) -- uniform exploration during warm-up, then the learner's --, let the safety layer
 intervene (SPAR's learned critic, or SafeSAC's HJ shield inside the env), step, encode the next
 frame once with the frozen VAE, store the transition, write the penalty over the previous
 transition if this step was an intervention, and update. Every ``eval_interval`` steps one
