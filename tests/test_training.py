@@ -168,3 +168,17 @@ def test_replay_buffer_wraps_and_round_trips(tmp_path: Path) -> None:
     assert batch.obs.shape == (4, 3) and batch.action.dtype == torch.float32
     with pytest.raises(ValueError, match="replay buffer"):
         ReplayBuffer.load(tmp_path / "missing.npz")
+
+
+def test_cli_errors_name_the_problem(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from hjspar.cli import pretrain as pretrain_cli
+    from hjspar.cli import train as train_cli
+
+    assert train_cli.main(["--agent", "spar", "-o", str(tmp_path / "run")]) == 2
+    assert "--critic" in capsys.readouterr().err
+    assert train_cli.main(["--agent", "safesac", "-o", str(tmp_path / "run")]) == 2
+    assert "--value" in capsys.readouterr().err
+    assert train_cli.main(["-o", str(tmp_path / "nothing"), "--resume"]) == 2
+    assert "no run to resume" in capsys.readouterr().err
+    assert pretrain_cli.main(["vae", "--data", str(tmp_path / "missing"), "-o", str(tmp_path / "v.pt")]) == 2
+    assert "missing" in capsys.readouterr().err
