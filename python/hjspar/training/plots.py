@@ -1,4 +1,4 @@
-"""Learning curves of a run: ``python -m hjspar.training.plots RUNDIR [-o curves.png]``.
+"""Learning curves: ``python -m hjspar.training.plots RUNDIR [RUNDIR ...] [-o curves.png]``.
 
 Panels, against environment steps: evaluation ECP and AATS (one deterministic lap each, the
 paper's Fig. 4), training-episode ECP, and interventions / violations per km over training so far
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hjspar._atomic import atomic_write
 
-__all__ = ["plot_run"]
+__all__ = ["plot_run", "plot_runs"]
 
 
 def _read(path: Path) -> list[dict[str, str]]:
@@ -28,47 +28,72 @@ def _column(rows: list[dict[str, str]], key: str) -> list[float]:
 
 
 def plot_run(rundir: str | Path, output: str | Path | None = None) -> Path:
-    """Writes the run's curves (default RUNDIR/curves.png) and returns the path."""
+    """Writes one run's curves (default RUNDIR/curves.png) and returns the path."""
+    rundir = Path(rundir)
+    return plot_runs([rundir], output if output is not None else rundir / "curves.png")
+
+
+def plot_runs(rundirs: list[Path], output: str | Path) -> Path:
+    """The curves of several runs overlaid, labelled by directory name."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rundir = Path(rundir)
-    evals, episodes = _read(rundir / "eval.csv"), _read(rundir / "episodes.csv")
-    if not evals and not episodes:
-        raise ValueError(f"{rundir}: no eval.csv or episodes.csv to plot")
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
-    if evals:
-        steps = _column(evals, "step")
-        axes[0].plot(steps, _column(evals, "ECP"), "o-", label="evaluation lap")
-        axes[1].plot(steps, _column(evals, "AATS"), "o-")
-        axes[3].plot(steps, _column(evals, "train_interventions_per_km"), "o-", label="interventions/km")
-        axes[3].plot(steps, _column(evals, "train_violations_per_km"), "s-", label="violations/km")
-    if episodes:
-        axes[2].plot(_column(episodes, "step"), _column(episodes, "ECP"), ".", alpha=0.5)
-    titles = ("ECP (%), eval", "AATS (km/h), eval", "ECP (%), training episodes", "over training so far")
+    for rundir in map(Path, rundirs):
+        evals, episodes = _read(rundir / "eval.csv"), _read(rundir / "episodes.csv")
+        if not evals and not episodes:
+            raise ValueError(f"{rundir}: no eval.csv or episodes.csv to plot")
+        name = rundir.name
+        if evals:
+            steps = _column(evals, "step")
+            line = axes[0].plot(steps, _column(evals, "ECP"), "o-", label=name)[0]
+            axes[1].plot(steps, _column(evals, "AATS"), "o-", color=line.get_color())
+            axes[3].plot(
+                steps,
+                _column(evals, "train_interventions_per_km"),
+                "o-",
+                color=line.get_color(),
+                label=f"{name}: interventions/km",
+            )
+            axes[3].plot(
+                steps,
+                _column(evals, "train_violations_per_km"),
+                "s--",
+                color=line.get_color(),
+                label=f"{name}: violations/km",
+            )
+        if episodes:
+            axes[2].plot(_column(episodes, "step"), _column(episodes, "ECP"), ".", alpha=0.5, label=name)
+    titles = (
+        "ECP (%), evaluation lap",
+        "AATS (km/h), evaluation lap",
+        "ECP (%), training episodes",
+        "per km, over training so far",
+    )
     for ax, title in zip(axes, titles, strict=True):
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("environment steps")
         ax.grid(alpha=0.3)
     axes[3].set_yscale("symlog", linthresh=1.0)
-    axes[3].legend(fontsize=8)
-    fig.suptitle(str(rundir), fontsize=9)
+    axes[0].legend(fontsize=7)
+    axes[3].legend(fontsize=6)
     fig.tight_layout()
-    path = Path(output) if output is not None else rundir / "curves.png"
-    with atomic_write(path) as f:
+    with atomic_write(output) as f:
         fig.savefig(f, format="png", dpi=110)
     plt.close(fig)
-    return path
+    return Path(output)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("rundir", type=Path)
-    p.add_argument("-o", "--output", type=Path)
+    p.add_argument("rundirs", type=Path, nargs="+", help="one or more run directories")
+    p.add_argument("-o", "--output", type=Path, help="default: RUNDIR/curves.png for one run")
     args = p.parse_args(argv)
-    print(plot_run(args.rundir, args.output))
+    if len(args.rundirs) > 1 and args.output is None:
+        p.error("-o is required with several runs")
+    print(plot_runs(args.rundirs, args.output or args.rundirs[0] / "curves.png"))
     return 0
 
 
