@@ -4,7 +4,7 @@ Each agent trains on Thruxton through the real ``Trainer`` (192x144 camera, SPAR
 VAE encode per frame, replay of features, one batch-256 update per step after the warm-up).
 The warm-up steps fill the buffer untimed; then ``--steps`` steps with updates are timed by wall
 clock and by this process's CPU time (the machine may be shared: CPU time counts only our work,
-with ``--threads 1`` close to what one quiet core gives). A breakdown times the pieces alone.
+with ``--threads 1`` close to what one quiet core gives). A breakdown times the pieces alone (CPU time).
 Evaluation and checkpoints are pushed out of the timed window (they are not per-step work).
 The VAE is randomly initialised: its cost does not depend on its weights. SPAR runs cold
 (``spar_cold``): the warm start changes weights, not cost.
@@ -30,13 +30,13 @@ TARGET_STEPS_PER_S = 150.0
 
 
 def timed(fn, repeats: int) -> float:
-    """Milliseconds per call (wall), after a few untimed calls."""
+    """CPU milliseconds of this process per call, after a few untimed calls."""
     for _ in range(5):
         fn()
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(repeats):
         fn()
-    return (time.perf_counter() - start) / repeats * 1e3
+    return (time.process_time() - start) / repeats * 1e3
 
 
 def bench_agent(name: str, args: argparse.Namespace) -> dict[str, float]:
