@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,13 @@ def oval() -> hjspar.Track:
 
 
 @pytest.fixture(scope="session")
-def oval_value(oval: hjspar.Track, tmp_path_factory: pytest.TempPathFactory) -> hjspar.TrackValue:
-    """The bundled oval solved at SMALL, shared by the circuit and shield tests."""
-    return solve_track(make_plan(oval, SMALL), tmp_path_factory.mktemp("oval") / "oval.hjv", stream=None)
+def oval_value_file(oval: hjspar.Track, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The bundled oval solved at SMALL (a value file), shared by the circuit and shield tests."""
+    path = tmp_path_factory.mktemp("oval") / "oval.hjv"
+    solve_track(make_plan(oval, SMALL), path, stream=None)
+    return path
+
+
+@pytest.fixture(scope="session")
+def oval_value(oval_value_file: Path) -> hjspar.TrackValue:
+    return hjspar.load_track_value(oval_value_file)

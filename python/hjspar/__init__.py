@@ -3,10 +3,11 @@
 The level-set solver (``Grid``, ``dynamics``, ``SolverSettings``, ``solve``) runs in C++ with
 OpenMP, and so do the track geometry (``Track``, the bundled circuits in ``tracks``) and the
 whole-circuit value lookup (``TrackValue``, from ``hjspar-solve``);
-everything above it (the racing env, agents) is built on these pieces.
+everything above it is built on these pieces: the racing env (``envs``), the HJ safety shield
+(``wrappers``), agents, pretraining datasets (``data``) and experiments.
 """
 
-from hjspar import dynamics, envs, metrics, tracks  # envs registers the hjspar/ Gymnasium ids
+from hjspar import agents, data, dynamics, envs, metrics, tracks, wrappers  # envs registers the ids
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
 from hjspar.solver import solve
@@ -24,6 +25,8 @@ __all__ = [
     "TrackError",
     "TrackValue",
     "Value",
+    "agents",
+    "data",
     "dynamics",
     "envs",
     "load_track_value",
@@ -31,4 +34,5 @@ __all__ = [
     "metrics",
     "solve",
     "tracks",
+    "wrappers",
 ]
