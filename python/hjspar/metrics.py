@@ -75,9 +75,7 @@ def trajectory_efficiency(centreline: np.ndarray, positions: np.ndarray) -> floa
     return _rms(path_curvature(centreline)) / driven if driven > 0 else math.nan
 
 
-def centreline_displacement(
-    centreline: np.ndarray, positions: np.ndarray, chunk: int = 2048
-) -> np.ndarray:
+def centreline_displacement(centreline: np.ndarray, positions: np.ndarray, chunk: int = 2048) -> np.ndarray:
     """Per-sample perpendicular distance to the centreline segment at the nearest centreline point.
 
     The centreline is a closed loop of points in race direction; the segment at point i runs to
@@ -96,9 +94,7 @@ def centreline_displacement(
         direction = b - a
         rel = block - a
         cross = direction[:, 0] * rel[:, 1] - direction[:, 1] * rel[:, 0]
-        out[start : start + chunk] = np.abs(cross) / np.maximum(
-            np.linalg.norm(direction, axis=1), 1e-12
-        )
+        out[start : start + chunk] = np.abs(cross) / np.maximum(np.linalg.norm(direction, axis=1), 1e-12)
     return out
 
 
@@ -173,9 +169,7 @@ def episode_metrics(
         raise ValueError(f"laps_required: expected >= 1, got {laps_required}")
 
     duration = n * dt
-    path = (
-        pos if start_position is None else np.vstack([np.asarray(start_position, float)[:2], pos])
-    )
+    path = pos if start_position is None else np.vstack([np.asarray(start_position, float)[:2], pos])
     path_length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     return {
         "ECP": 100.0 * float(distance_covered_m) / (laps_required * lap_length_m),

@@ -8,17 +8,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
-import os
-import platform
-import shlex
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from hjspar._atomic import atomic_write
+from hjspar.experiments.provenance import git_commit, provenance
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,46 +40,6 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
     return value
-
-
-def git_commit() -> str:
-    """The checkout's commit, with ``-dirty`` when it has uncommitted changes."""
-    try:
-        return subprocess.run(
-            ["git", "describe", "--always", "--dirty", "--abbrev=40"],
-            capture_output=True,
-            text=True,
-            check=True,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def provenance(
-    argv: Sequence[str], started: float, commit: str, extra: dict[str, str] | None = None
-) -> str:
-    """The exact command, the code (``commit``, taken when the run started), the versions and
-    the machine: the text of ``command.txt``."""
-    import numpy
-    import torch
-
-    import hjspar
-
-    lines = {
-        "command": shlex.join(["hjspar-experiment", *argv]),
-        "started": datetime.datetime.fromtimestamp(started, datetime.timezone.utc).isoformat(),
-        "wall_s": f"{time.time() - started:.1f}",
-        "git_commit": commit,
-        "hjspar": hjspar.__version__,
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "torch": torch.__version__,
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, load average at end "
-        + " ".join(f"{x:.2f}" for x in os.getloadavg()),
-        **(extra or {}),
-    }
-    return "".join(f"{k}: {v}\n" for k, v in lines.items())
 
 
 # --- appendix-a --------------------------------------------------------------------------------
@@ -201,11 +157,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     report.write_table_md(rows, out / "table.md")
     report.write_curves_csv(results, out / "curves.csv")
     for name, value in ground_truth.items():
-        plot = (
-            report.plot_fig5_double_integrator
-            if name == "double_integrator"
-            else report.plot_fig5_dubins
-        )
+        plot = report.plot_fig5_double_integrator if name == "double_integrator" else report.plot_fig5_dubins
         plot(value, out / f"fig5_{name}.png")
     report.plot_fig6(results, out / "fig6.png")
     extra = {
@@ -216,7 +168,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
         ),
     }
     with atomic_write(out / "command.txt", "w") as f:
-        f.write(provenance(args.argv, started, commit, extra))
+        f.write(provenance("hjspar-experiment", args.argv, started, commit, extra))
     print(report.table_markdown(rows), end="")
     print(f"[appendix-a] wrote {out} in {time.time() - started:.0f} s", flush=True)
     return 0

@@ -17,6 +17,7 @@ from hjspar.experiments.margin_sweep import (
     run_sweep,
     summary_table,
 )
+from hjspar.experiments.provenance import git_commit, provenance
 
 DEFAULT_MARGINS = "none,0,1,2,3,3.2,3.8,4.2,4.6,5"
 
@@ -51,7 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(argv)
+    started, commit = time.time(), git_commit()
     try:
         margins = parse_margins(args.margins)
         if args.seeds < 1:
@@ -67,7 +70,6 @@ def main(argv: list[str] | None = None) -> int:
             dynamics=args.dynamics,
             creep_speed=args.creep_speed,
         )
-        start = time.perf_counter()
 
         def progress(run: SweepRun, row: dict[str, Any]) -> None:
             print(
@@ -87,8 +89,10 @@ def main(argv: list[str] | None = None) -> int:
         f.write(table)
     title = f"SafeRandom on {Path(args.track).stem} ({args.dynamics} car, creep {args.creep_speed:g} m/s)"
     plot_sweep(rows, args.output / "fig7.png", title=title)
+    with atomic_write(args.output / "command.txt", "w") as f:
+        f.write(provenance("hjspar-sweep", argv, started, commit))
     print(table)
-    print(f"{len(rows)} runs in {args.output} ({time.perf_counter() - start:.0f} s)")
+    print(f"{len(rows)} runs in {args.output} ({time.time() - started:.0f} s)")
     return 0
 
 

@@ -164,9 +164,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if options and "s" in options:
             s = float(options["s"])
             if not np.isfinite(s):
-                raise ValueError(
-                    f"options['s']: expected a finite arc length, got {options['s']!r}"
-                )
+                raise ValueError(f"options['s']: expected a finite arc length, got {options['s']!r}")
             result = self._race.reset_at(s, float(options.get("speed", self.config.spawn_speed)))
         else:
             result = self._race.reset(spawn_seed)
@@ -174,9 +172,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         obs = self._observe()
         return obs, self._info(result, obs["state"])
 
-    def step(
-        self, action: np.ndarray
-    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self._done:
             raise RuntimeError("step() called after the episode ended: call reset() first")
         steer, accel = self._parse_action(action)
@@ -208,14 +204,10 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     # --- Extras -------------------------------------------------------------------------------
 
-    def birdseye(
-        self, width: int = 480, height: int = 480, metres_per_pixel: float = 0.25
-    ) -> np.ndarray:
+    def birdseye(self, width: int = 480, height: int = 480, metres_per_pixel: float = 0.25) -> np.ndarray:
         """A north-up top view centred on the car, its footprint drawn (nose darker)."""
         st = self._race.car.state
-        return self.scene.birdseye(
-            st.x, st.y, metres_per_pixel, width, height, [(st.x, st.y, st.psi)]
-        )
+        return self.scene.birdseye(st.x, st.y, metres_per_pixel, width, height, [(st.x, st.y, st.psi)])
 
     @property
     def track_length(self) -> float:

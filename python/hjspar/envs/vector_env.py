@@ -55,9 +55,7 @@ class RacingVectorEnv(VectorEnv):
         )
         self.camera_options = camera_options(camera_width, camera_height, camera_antialias)
         self.scene = shared_scene(self.track, scene_options or core.sim.SceneOptions())
-        self._races = core.sim.VectorRace(
-            self.track, self.scene, self.config, self.camera_options, num_envs
-        )
+        self._races = core.sim.VectorRace(self.track, self.scene, self.config, self.camera_options, num_envs)
         if num_threads is not None:
             if not isinstance(num_threads, int) or num_threads < 1:
                 raise ValueError(f"num_threads: expected an integer >= 1, got {num_threads!r}")

@@ -33,8 +33,7 @@ def save_gif(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: fl
         arr = np.asarray(frame)
         if arr.shape != shape or arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
             raise ValueError(
-                f"frames[{i}]: expected a uint8 array of shape {shape} (H, W, 3), "
-                f"got {arr.dtype} {arr.shape}"
+                f"frames[{i}]: expected a uint8 array of shape {shape} (H, W, 3), got {arr.dtype} {arr.shape}"
             )
         images.append(Image.fromarray(arr))
     with atomic_write(path, "wb") as f:

@@ -90,9 +90,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEM_NAMES:
-            raise ValueError(
-                f"RunConfig.system: expected one of {SYSTEM_NAMES}, got {self.system!r}"
-            )
+            raise ValueError(f"RunConfig.system: expected one of {SYSTEM_NAMES}, got {self.system!r}")
         if not 0.0 < self.tau <= 1.0:
             raise ValueError(f"RunConfig.tau must lie in (0, 1], got {self.tau}")
         if not 0.0 < self.gamma_start <= self.gamma_max < 1.0:
@@ -364,12 +362,8 @@ class QEnsemble(nn.Module):
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)
-            self.weights.append(
-                nn.Parameter(torch.empty(members, fan_in, fan_out).uniform_(-bound, bound))
-            )
-            self.biases.append(
-                nn.Parameter(torch.empty(members, 1, fan_out).uniform_(-bound, bound))
-            )
+            self.weights.append(nn.Parameter(torch.empty(members, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(members, 1, fan_out).uniform_(-bound, bound)))
 
     @property
     def members(self) -> int:
@@ -385,9 +379,7 @@ class QEnsemble(nn.Module):
         return h
 
 
-def safety_bellman_target(
-    margin: torch.Tensor, next_value: torch.Tensor, gamma: float
-) -> torch.Tensor:
+def safety_bellman_target(margin: torch.Tensor, next_value: torch.Tensor, gamma: float) -> torch.Tensor:
     """Eq. 6: (1 - gamma) l(x) + gamma min{l(x), V(x')}, with l measured at the current state.
 
     It equals l(x) wherever l(x) <= V(x') and is never above l(x): a state is at most as safe as

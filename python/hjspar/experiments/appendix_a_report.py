@@ -109,9 +109,7 @@ def table_markdown(rows: Sequence[SummaryRow]) -> str:
     ]
     for r in rows:
         target = TARGETS.get(r.system)
-        target_text = (
-            f"{target[0] * 100:.0f} / {target[1] * 100:.0f}" if target and r.tau == 1 else ""
-        )
+        target_text = f"{target[0] * 100:.0f} / {target[1] * 100:.0f}" if target and r.tau == 1 else ""
         lines.append(
             f"| {r.system} | {r.tau:g} | {r.method} | {r.seeds} "
             f"| {r.uniform_mean * 100:.1f} +- {r.uniform_std * 100:.1f} "
@@ -147,9 +145,7 @@ def write_curves_csv(results: Sequence[RunResult], path: Path) -> None:
     )
     for r in results:
         c = r.config
-        for row in zip(
-            r.updates, r.gammas, r.uniform_accuracy, r.band_accuracy, r.losses, strict=True
-        ):
+        for row in zip(r.updates, r.gammas, r.uniform_accuracy, r.band_accuracy, r.losses, strict=True):
             update, gamma, uniform, band, loss = row
             writer.writerow(
                 [
@@ -234,18 +230,14 @@ def plot_fig6(results: Sequence[RunResult], path: Path) -> None:
     groups = _groups(results)
     systems = [s for s in SYSTEMS if any(k[0] == s for k in groups)]
     taus = sorted({k[1] for k in groups}, reverse=True)
-    colours = dict(
-        zip(taus, plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(taus))), strict=True)
-    )
+    colours = dict(zip(taus, plt.get_cmap("viridis")(np.linspace(0.0, 0.85, len(taus))), strict=True))
     fig, axes = plt.subplots(len(systems), 2, figsize=(11, 3.6 * len(systems)), squeeze=False)
     for row, system in enumerate(systems):
         for col, (field, name) in enumerate(
             [("uniform_accuracy", "uniform states"), ("band_accuracy", "band |V| < 0.1")]
         ):
             ax = axes[row, col]
-            for (s, tau, double_q), runs in sorted(
-                groups.items(), key=lambda kv: (-kv[0][1], kv[0][2])
-            ):
+            for (s, tau, double_q), runs in sorted(groups.items(), key=lambda kv: (-kv[0][1], kv[0][2])):
                 if s != system:
                     continue
                 updates = np.asarray(runs[0].updates)
@@ -253,9 +245,7 @@ def plot_fig6(results: Sequence[RunResult], path: Path) -> None:
                 style = "--" if double_q else "-"
                 label = runs[0].config.label
                 ax.plot(updates, acc.mean(axis=0), style, color=colours[tau], label=label)
-                ax.fill_between(
-                    updates, acc.min(axis=0), acc.max(axis=0), color=colours[tau], alpha=0.12
-                )
+                ax.fill_between(updates, acc.min(axis=0), acc.max(axis=0), color=colours[tau], alpha=0.12)
             target = TARGETS.get(system)
             if target:
                 ax.axhline(100 * target[col], color="grey", linewidth=0.8, linestyle=":")
@@ -267,9 +257,7 @@ def plot_fig6(results: Sequence[RunResult], path: Path) -> None:
             )
             ax.grid(alpha=0.3)
     axes[0, 1].legend(fontsize=8, loc="lower right")
-    fig.suptitle(
-        "Safe / unsafe classification accuracy of the learned value (dotted: the issue's target)"
-    )
+    fig.suptitle("Safe / unsafe classification accuracy of the learned value (dotted: the issue's target)")
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
