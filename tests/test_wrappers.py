@@ -149,3 +149,12 @@ def test_the_random_agent_samples_the_exploration_range() -> None:
 def test_agents_follow_the_protocol(oval: hjspar.Track) -> None:
     assert isinstance(RandomAgent(), Agent)
     assert isinstance(PurePursuitDriver(oval._native), Agent)
+
+
+@pytest.mark.filterwarnings("ignore:.*is different from the unwrapped version")
+def test_the_shielded_env_passes_gymnasiums_checker(oval_value: TrackValue) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = SafetyShield(oval_env(), oval_value, margin=3.0)
+    check_env(env, skip_render_check=True)
+    assert env.spec is not None and env.spec.additional_wrappers[-1].name == "SafetyShield"

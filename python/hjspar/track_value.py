@@ -81,6 +81,15 @@ class TrackValue:
             params.backward_speed_max,
         )
 
+    def __copy__(self) -> TrackValue:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> TrackValue:
+        # Copies share the value: the C++ lookup holds views of the arrays, nothing in hjspar
+        # changes them, and Gymnasium deep-copies wrapper arguments into env specs, while a
+        # circuit value can be gigabytes.
+        return self
+
     @staticmethod
     def _states(states: np.ndarray) -> np.ndarray:
         s = np.ascontiguousarray(np.atleast_2d(np.asarray(states, dtype=np.float64)))

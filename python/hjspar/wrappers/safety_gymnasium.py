@@ -15,7 +15,7 @@ import numpy as np
 __all__ = ["SafetyGymnasiumAdapter"]
 
 
-class SafetyGymnasiumAdapter(gym.Wrapper[Any, np.ndarray, Any, np.ndarray]):
+class SafetyGymnasiumAdapter(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.RecordConstructorArgs):
     """Returns the 6-tuple ``(obs, reward, cost, terminated, truncated, info)`` from ``step``.
 
     Args:
@@ -25,6 +25,7 @@ class SafetyGymnasiumAdapter(gym.Wrapper[Any, np.ndarray, Any, np.ndarray]):
     """
 
     def __init__(self, env: gym.Env, cost_key: str = "cost") -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, cost_key=cost_key)
         super().__init__(env)
         self.cost_key = cost_key
 

@@ -87,7 +87,7 @@ def _check_same_track(env_track: Any, value: TrackValue) -> None:
         )
 
 
-class SafetyShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray]):
+class SafetyShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.RecordConstructorArgs):
     """Overrides the agent's action with the HJ safe control whenever V(x) < ``margin``.
 
     Args:
@@ -113,6 +113,9 @@ class SafetyShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray]):
         creep_speed: float = 2.0,
         creep_accel: float = 0.3,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, value=value, margin=margin, creep_speed=creep_speed, creep_accel=creep_accel
+        )
         super().__init__(env)
         self.value = resolve_value(value)
         self.margin = _check_margin(margin)
