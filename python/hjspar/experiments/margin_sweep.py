@@ -26,8 +26,7 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar.agents.random import RandomAgent
-from hjspar.envs.racing_env import RacingEnv
-from hjspar.metrics import EpisodeRecorder, interventions_per_km, violations_per_km
+from hjspar.experiments.evaluation import blind_env, evaluation_lap
 from hjspar.track_value import TrackValue, load_track_value
 from hjspar.wrappers.shield import SafetyShield
 
@@ -118,51 +117,18 @@ def parse_margins(text: str) -> tuple[float | None, ...]:
 
 def run_episode(config: SweepConfig, value: TrackValue, run: SweepRun) -> dict[str, Any]:
     """One evaluation episode of Random (margin None) or SafeRandom; returns its CSV row."""
-    env: Any = RacingEnv(
-        track=config.track,
-        mode="eval",
-        dynamics=config.dynamics,  # type: ignore[arg-type]
-        camera_width=16,
-        camera_height=12,
-        camera_antialias=False,
-        max_steps=config.max_steps,
-    )
+    env: Any = blind_env(config.track, config.dynamics, config.max_steps)
     if run.margin is not None:
         env = SafetyShield(env, value, run.margin, creep_speed=config.creep_speed)
-    agent = RandomAgent(run.seed)
-    recorder = EpisodeRecorder()
-    obs, info = env.reset(seed=run.seed)
-    recorder.start(info)
-    interventions = 0
-    while True:
-        obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-        recorder.add(info)
-        interventions += bool(info.get("intervened", False))
-        if terminated or truncated:
-            break
-    unwrapped = env.unwrapped
-    metrics = recorder.metrics(unwrapped.centreline_points, unwrapped.track_length)
-    distance = metrics["AATS"] / 3.6 * metrics["ED"]
-    end_value = float(value.interpolate(np.asarray(info["state"])[None, :])[0])
+    lap = evaluation_lap(env, RandomAgent(run.seed), run.seed)
     env.close()
     return {
         "margin": "none" if run.margin is None else run.margin,
         "seed": run.seed,
-        "ECP": metrics["ECP"],
-        "AATS": metrics["AATS"],
-        "interventions_per_km": interventions_per_km(interventions, distance),
-        "violations_per_km": violations_per_km(int(info["violation"]), distance),
-        "ED": metrics["ED"],
-        "ADE": metrics["ADE"],
-        "TrA": metrics["TrA"],
-        "distance_m": distance,
-        "steps": len(recorder),
-        "interventions": interventions,
-        "violation": int(info["violation"]),
-        "termination": "step_limit" if truncated and not terminated else info["termination"],
-        "end_hj_value": end_value,
-        "end_lx": float(info["lx"]),
-        "end_speed": float(info["speed"]),
+        **{k: lap[k] for k in CSV_COLUMNS[2:14]},
+        "end_hj_value": float(value.interpolate(np.asarray(lap["final_state"])[None, :])[0]),
+        "end_lx": lap["final_lx"],
+        "end_speed": lap["final_state"][2],
     }
 
 
