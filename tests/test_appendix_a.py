@@ -40,12 +40,15 @@ def test_bellman_target_is_never_above_l() -> None:
 
 
 def test_discount_schedule_halves_one_minus_gamma_and_caps() -> None:
-    cfg = study.RunConfig(system="double_integrator")
+    cfg = study.RunConfig(system="double_integrator", gamma_max=0.999)
     assert study.discount(0, cfg) == pytest.approx(0.9)
     assert study.discount(999, cfg) == pytest.approx(0.9)
     assert study.discount(1_000, cfg) == pytest.approx(0.95)
     assert study.discount(3_000, cfg) == pytest.approx(0.9875)
     assert study.discount(9_999, cfg) == pytest.approx(0.999)
+    default = study.RunConfig(system="double_integrator")
+    assert study.discount(2_999, default) == pytest.approx(0.975)
+    assert study.discount(3_000, default) == pytest.approx(0.985)  # the default cap
 
 
 def test_clipped_double_q_takes_the_minimum_of_the_members() -> None:
@@ -109,6 +112,28 @@ def test_config_rejects_bad_fields() -> None:
     with pytest.raises(ValueError, match="system"):
         study.RunConfig(system="pendulum")  # type: ignore[arg-type]
     assert study.RunConfig(system="dubins").hidden == (32, 32, 32)
+    with pytest.raises(ValueError, match="average_rate"):
+        study.RunConfig(system="dubins", average_rate=1.5)
+    with pytest.raises(ValueError, match="residual_gradient"):
+        study.RunConfig(system="dubins", tau=0.1, residual_gradient=True)
+
+
+def test_stored_configs_without_later_fields_read_as_made() -> None:
+    cfg = study.RunConfig(system="double_integrator", average_rate=0.0, target_update_every=1)
+    old = {k: v for k, v in cfg.to_dict().items() if k not in study.FIELDS_ADDED_LATER}
+    assert study.RunConfig.from_dict(old) == cfg
+
+
+def test_layer_norm_normalises_every_hidden_layer_per_member() -> None:
+    torch.manual_seed(0)
+    q = study.QEnsemble(2, in_dim=3, hidden=(8, 6), n_controls=2, layer_norm=True)
+    assert [tuple(g.shape) for g in q.norm_gains] == [(2, 1, 8), (2, 1, 6)]
+    x = 5.0 * torch.randn(7, 3)
+    with torch.no_grad():  # a scaled first layer changes nothing after the norm
+        before = q(x)
+        q.weights[0].mul_(10.0)
+        q.biases[0].mul_(10.0)
+        torch.testing.assert_close(q(x), before, rtol=1e-4, atol=1e-4)
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +187,22 @@ def test_study_resumes_from_stored_runs(
     assert seen[4:] == [False] and rerun[0].updates[-1] == 60
     stored = json.loads(study.run_path(tmp_path, longer[0]).read_text())
     assert stored["config"]["updates"] == 60 and math.isnan(study.RunResult.from_dict(stored).losses[0])
+
+
+def test_evaluated_network_is_the_polyak_average(
+    double_integrator_evaluation: tuple[study.EvaluationSet, study.EvaluationSet],
+) -> None:
+    cfg = study.RunConfig(system="double_integrator", updates=300, eval_every=100)
+    online = study.train(dataclasses.replace(cfg, average_rate=0.0), double_integrator_evaluation)
+    copied = study.train(dataclasses.replace(cfg, average_rate=1.0), double_integrator_evaluation)
+    slow = study.train(dataclasses.replace(cfg, average_rate=0.001), double_integrator_evaluation)
+    assert copied.uniform_accuracy == online.uniform_accuracy
+    assert copied.losses == online.losses  # the average never enters training
+    assert slow.losses == online.losses
+    # After 300 updates at rate 0.001 the average is still mostly the initial network.
+    assert abs(slow.uniform_accuracy[-1] - slow.uniform_accuracy[0]) < abs(
+        online.uniform_accuracy[-1] - online.uniform_accuracy[0]
+    )
 
 
 def test_training_is_deterministic_for_a_seed(

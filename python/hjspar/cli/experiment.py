@@ -137,8 +137,15 @@ def _appendix_a_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--gamma-max",
         type=float,
-        default=0.999,
-        help="the discount schedule's cap (default 0.999, the issue's)",
+        default=None,
+        help="the discount schedule's cap (default: RunConfig's)",
+    )
+    parser.add_argument(
+        "--average-rate",
+        type=float,
+        default=None,
+        help="rate of the evaluated Polyak average of the weights, 0: the online network "
+        "(default: RunConfig's)",
     )
 
 
@@ -156,8 +163,10 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     methods = {"vanilla": False, "clipped": True}
     if not args.methods or any(m not in methods for m in args.methods):
         raise SystemExit(f"--methods: expected vanilla and/or clipped, got {args.methods}")
-    if not 0.9 <= args.gamma_max < 1:
+    if args.gamma_max is not None and not 0.9 <= args.gamma_max < 1:
         raise SystemExit(f"--gamma-max: must lie in [0.9, 1), got {args.gamma_max}")
+    if args.average_rate is not None and not 0 <= args.average_rate <= 1:
+        raise SystemExit(f"--average-rate: must lie in [0, 1], got {args.average_rate}")
     out: Path = args.output
     out.mkdir(parents=True, exist_ok=True)
 
@@ -180,7 +189,11 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
         range(args.seeds),
         args.updates,
         double_q=[methods[m] for m in args.methods],
-        gamma_max=args.gamma_max,
+        **{
+            field: getattr(args, field)
+            for field in ("gamma_max", "average_rate")
+            if getattr(args, field) is not None
+        },
     )
     count = [0]
 

@@ -39,6 +39,16 @@ from hjspar.settings import Accuracy
 SystemName = Literal["double_integrator", "dubins"]
 SYSTEM_NAMES: tuple[SystemName, ...] = ("double_integrator", "dubins")
 RUN_FORMAT_VERSION = 1
+# RunConfig fields added after the first stored runs, with the value those runs were made with
+# (a stored config without the field is read with it, so old runs stay valid and resumable).
+FIELDS_ADDED_LATER: dict[str, object] = {
+    "target_update_every": 1,
+    "average_rate": 0.0,
+    "grad_clip_norm": 0.0,
+    "weight_decay": 0.0,
+    "layer_norm": False,
+    "residual_gradient": False,
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -48,7 +58,10 @@ RUN_FORMAT_VERSION = 1
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
-    """One training run. The defaults are the issue's (and the paper's Appendix A) settings.
+    """One training run. The defaults are the issue's (and the paper's Appendix A) settings,
+    with two choices the issue leaves open made by the study (results/appendix_a/README.md):
+    the discount's cap and a Polyak-averaged evaluated network. The fields after
+    ``eval_every`` are the knobs of that investigation; off by default except ``average_rate``.
 
     Attributes:
         system: ``"double_integrator"`` or ``"dubins"``.
@@ -68,8 +81,26 @@ class RunConfig:
             network's zero level set stays a smooth oval inside the true safe set.
         gamma_start: discount at update 0.
         gamma_halving_every: 1 - gamma halves after this many updates (Fisac et al.'s schedule).
-        gamma_max: the discount never exceeds this.
+        gamma_max: the discount never exceeds this. 0.985, not the issue's example 0.999: as
+            gamma -> 1 the pull (1 - gamma) l(x) towards the true value fades (at gamma = 1
+            every constant below min l is a fixed point too) and the learned value drifts
+            pessimistic, while below 0.985 the discounted fixed point itself misclassifies
+            more than 3 % of the double integrator's states (exact value iteration).
         eval_every: updates between evaluations (and one before training).
+        target_update_every: the target network moves (by ``tau``) only every this many
+            updates; with ``tau = 1`` that is DQN's periodic hard copy. 1: after every update.
+        average_rate: rate of a Polyak average of the online weights, A <- rate Q + (1 - rate) A
+            after every update, which is the network evaluated; it never enters the target.
+            0: evaluate the online network itself. Adam at a constant step size never anneals,
+            so the online weights keep fluctuating around the fixed point; 0.002 averages
+            over about the last 500 updates.
+        grad_clip_norm: clip the gradient to this global norm (0: no clipping).
+        weight_decay: Adam's L2 penalty.
+        layer_norm: normalise every hidden layer's pre-activations (LayerNorm with a learned
+            gain and bias per unit) before the activation.
+        residual_gradient: differentiate the loss through the bootstrapped V(x') as well
+            (Baird's residual gradient; exact for deterministic transitions) instead of
+            treating the target as a constant.
     """
 
     system: SystemName
@@ -85,8 +116,14 @@ class RunConfig:
     activation: Literal["relu", "tanh"] = "relu"
     gamma_start: float = 0.9
     gamma_halving_every: int = 1_000
-    gamma_max: float = 0.999
+    gamma_max: float = 0.985
     eval_every: int = 500
+    target_update_every: int = 1
+    average_rate: float = 0.002
+    grad_clip_norm: float = 0.0
+    weight_decay: float = 0.0
+    layer_norm: bool = False
+    residual_gradient: bool = False
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEM_NAMES:
@@ -97,7 +134,20 @@ class RunConfig:
             raise ValueError(f"RunConfig.tau must lie in (0, 1], got {self.tau}")
         if not 0.0 < self.gamma_start <= self.gamma_max < 1.0:
             raise ValueError("RunConfig: expected 0 < gamma_start <= gamma_max < 1")
-        for name in ("updates", "batch_size", "buffer_size", "gamma_halving_every", "eval_every"):
+        if not 0.0 <= self.average_rate <= 1.0:
+            raise ValueError(f"RunConfig.average_rate must lie in [0, 1], got {self.average_rate}")
+        if self.residual_gradient and self.tau < 1.0:
+            raise ValueError("RunConfig.residual_gradient bootstraps on the online network: needs tau = 1")
+        if self.grad_clip_norm < 0 or self.weight_decay < 0:
+            raise ValueError("RunConfig: grad_clip_norm and weight_decay must be non-negative")
+        for name in (
+            "updates",
+            "batch_size",
+            "buffer_size",
+            "gamma_halving_every",
+            "eval_every",
+            "target_update_every",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"RunConfig.{name} must be at least 1, got {getattr(self, name)}")
         if not (self.learning_rate > 0 and self.dt > 0):
@@ -125,7 +175,7 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> RunConfig:
-        return cls(**{**d, "hidden": tuple(d.get("hidden", ()))})
+        return cls(**{**FIELDS_ADDED_LATER, **d, "hidden": tuple(d.get("hidden", ()))})
 
 
 def discount(update: int, cfg: RunConfig) -> float:
@@ -356,12 +406,19 @@ class QEnsemble(nn.Module):
         hidden: Sequence[int],
         n_controls: int,
         activation: Literal["relu", "tanh"] = "relu",
+        layer_norm: bool = False,
     ) -> None:
         super().__init__()
+        self.layer_norm = layer_norm
         self.activation = torch.tanh if activation == "tanh" else torch.relu
         sizes = [in_dim, *hidden, n_controls]
         self.weights = nn.ParameterList()
         self.biases = nn.ParameterList()
+        self.norm_gains = nn.ParameterList()
+        self.norm_biases = nn.ParameterList()
+        for width in hidden if layer_norm else ():
+            self.norm_gains.append(nn.Parameter(torch.ones(members, 1, width)))
+            self.norm_biases.append(nn.Parameter(torch.zeros(members, 1, width)))
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)
             self.weights.append(
@@ -381,6 +438,9 @@ class QEnsemble(nn.Module):
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = torch.baddbmm(b, h, w)
             if i < last:
+                if self.layer_norm:
+                    h = nn.functional.layer_norm(h, h.shape[-1:])
+                    h = torch.addcmul(self.norm_biases[i], h, self.norm_gains[i])
                 h = self.activation(h)
         return h
 
@@ -492,9 +552,14 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
 
     members = 2 if cfg.double_q else 1
     n_controls = len(system.controls)
-    online = QEnsemble(members, system.feature_dim, cfg.hidden, n_controls, cfg.activation)
+    online = QEnsemble(
+        members, system.feature_dim, cfg.hidden, n_controls, cfg.activation, cfg.layer_norm
+    )
     target = copy.deepcopy(online).requires_grad_(False)
-    optimiser = torch.optim.Adam(online.parameters(), lr=cfg.learning_rate, fused=True)
+    evaluated = copy.deepcopy(online).requires_grad_(False) if cfg.average_rate > 0 else online
+    optimiser = torch.optim.Adam(
+        online.parameters(), lr=cfg.learning_rate, weight_decay=cfg.weight_decay, fused=True
+    )
     batches = torch.randint(len(buffer.margin), (cfg.updates, cfg.batch_size), generator=generator)
 
     result = RunResult(cfg, [], [], [], [], [], 0.0)
@@ -503,8 +568,8 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
     def record(update: int, loss: float) -> None:
         result.updates.append(update)
         result.gammas.append(discount(update, cfg))
-        result.uniform_accuracy.append(accuracy(system, online, uniform_set))
-        result.band_accuracy.append(accuracy(system, online, band_set))
+        result.uniform_accuracy.append(accuracy(system, evaluated, uniform_set))
+        result.band_accuracy.append(accuracy(system, evaluated, band_set))
         result.losses.append(loss)
 
     record(0, math.nan)
@@ -512,16 +577,22 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
     for update in range(1, cfg.updates + 1):
         gamma = discount(update - 1, cfg)
         idx = batches[update - 1]
-        with torch.no_grad():
-            next_value = state_value(target, buffer.next_features[idx])
+        with torch.set_grad_enabled(cfg.residual_gradient):
+            bootstrap = online if cfg.residual_gradient else target
+            next_value = state_value(bootstrap, buffer.next_features[idx])
             y = safety_bellman_target(buffer.margin[idx], next_value, gamma)
         u = buffer.control_index[idx].expand(online.members, -1).unsqueeze(-1)
         q_taken = online(buffer.features[idx]).gather(2, u).squeeze(-1)  # (members, batch)
         loss = (q_taken - y).square().mean(dim=1).sum()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
+        if cfg.grad_clip_norm > 0:
+            nn.utils.clip_grad_norm_(online.parameters(), cfg.grad_clip_norm)
         optimiser.step()
-        soft_update(target, online, cfg.tau)
+        if update % cfg.target_update_every == 0:
+            soft_update(target, online, cfg.tau)
+        if evaluated is not online:
+            soft_update(evaluated, online, cfg.average_rate)
         loss_sum += loss.detach()
         if update % cfg.eval_every == 0 or update == cfg.updates:
             record(update, float(loss_sum) / (update - result.updates[-1]))
