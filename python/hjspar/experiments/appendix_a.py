@@ -541,7 +541,8 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
 
     The loss is the mean squared TD error against the Eq. 6 target, summed over the members;
     both members of clipped double-Q regress on the same target (the minimum of the two target
-    networks, as in TD3).
+    networks, as in TD3). The accuracies are those of the Polyak average of the online weights
+    (``cfg.average_rate``), or of the online network itself when the rate is 0.
     """
     start = time.perf_counter()
     system = SYSTEMS[cfg.system]
