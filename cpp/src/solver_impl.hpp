@@ -146,18 +146,30 @@ double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
   return rate;
 }
 
-// Per-thread scratch for one line.
+// Per-thread scratch for one line. Per-axis arrays hold axis k at [k * stride, k * stride + n_pad)
+// with stride = n_pad + kLanes; the gaps (and kLanes slots before axis 0) take the last axis's
+// interface loop, which writes past both ends of its block.
 template <class T, int D, int W>
 struct LineScratch {
-  std::vector<T> padded;          // the line itself with W ghost nodes on each side
-  std::vector<T> ghosts;          // ghost lines for a non-periodic outer axis, by stencil slot
-  std::vector<T> d_minus, d_plus; // D x n_last one-sided derivatives
-  std::vector<T> alpha;            // D x n_last dissipation coefficients
+  int64_t stride;
+  std::vector<T> padded;           // the line with W ghost nodes on each side (and tail padding)
+  std::vector<T> ghosts;           // ghost lines for a non-periodic outer axis, by stencil slot
+  std::vector<T> minus_storage;    // D- per axis (see above), then the mean costate
+  std::vector<T> plus_storage;     // D+ per axis, then the half difference (D+ - D-) / 2
+  std::vector<T> alpha;            // dissipation coefficients per axis
   std::vector<T> result;           // the stage's new values for the line
-  // n: the padded line length (every per-axis array has n entries per axis).
-  explicit LineScratch(int64_t n)
-      : padded(n + 2 * W, T(0)), ghosts((2 * W + 1) * n), d_minus(D * n), d_plus(D * n), alpha(D * n),
-        result(n) {}
+  // carry[k]: for each of the last lines_along[k] lines (a ring indexed by line % lines_along[k]),
+  // D- along outer axis k at the next node along k, from the interface the two lines share.
+  std::vector<std::vector<T>> carry;
+  // n: the padded line length; lines_along[k]: lines between neighbours along outer axis k;
+  // carries: whether the scheme carries interfaces (else the carry rings stay empty).
+  LineScratch(int64_t n, const int64_t* lines_along, bool carries)
+      : stride(n + kLanes), padded(n + kLanes + 2 * W, T(0)), ghosts((2 * W + 1) * n), minus_storage(kLanes + D * stride),
+        plus_storage(kLanes + D * stride), alpha(D * stride), result(n), carry(D > 1 ? D - 1 : 0) {
+    for (int k = 0; k + 1 < D && carries; ++k) carry[k].assign(lines_along[k] * n, T(0));
+  }
+  T* d_minus() { return minus_storage.data() + kLanes; }
+  T* d_plus() { return plus_storage.data() + kLanes; }
 };
 
 // Ghost value m nodes beyond an edge whose last two values are `edge` and `inner`.
@@ -173,27 +185,28 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
               const T* __restrict in, const T* __restrict u0, const T* __restrict l, T a, T b, T dt,
               T* __restrict out) {
   // D- and D+ become the mean costate and the half difference, in place.
-  T* __restrict mean = s.d_minus.data();
-  T* __restrict half_diff = s.d_plus.data();
+  const int64_t m = s.stride;
+  T* __restrict mean = s.d_minus();
+  T* __restrict half_diff = s.d_plus();
   T* __restrict alpha = s.alpha.data();
   T* __restrict result = s.result.data();
 #pragma omp simd
-  for (int64_t i = 0; i < D * n_pad; ++i) {
-    const T m = mean[i], p = half_diff[i];
-    mean[i] = T(0.5) * (m + p);
-    half_diff[i] = T(0.5) * (p - m);
+  for (int64_t i = 0; i < D * m; ++i) {
+    const T dm = mean[i], dp = half_diff[i];
+    mean[i] = T(0.5) * (dm + dp);
+    half_diff[i] = T(0.5) * (dp - dm);
   }
 #pragma omp simd
   for (int64_t c = 0; c < n_pad; ++c) {
     const auto x = ctx.node(c);
     if constexpr (Diss == Dissipation::Local) {
-      dyn.max_abs_partials(x, LocalBound<T, -1>{mean, half_diff, n_pad, c},
-                           LocalBound<T, 1>{mean, half_diff, n_pad, c}, StridedWrite<T>{alpha, n_pad, c});
+      dyn.max_abs_partials(x, LocalBound<T, -1>{mean, half_diff, m, c}, LocalBound<T, 1>{mean, half_diff, m, c},
+                           StridedWrite<T>{alpha, m, c});
     } else {
-      dyn.max_abs_partials(x, Unbounded<T, -1>{}, Unbounded<T, 1>{}, StridedWrite<T>{alpha, n_pad, c});
+      dyn.max_abs_partials(x, Unbounded<T, -1>{}, Unbounded<T, 1>{}, StridedWrite<T>{alpha, m, c});
     }
-    T rate = dyn.hamiltonian(x, StridedRead<T>{mean, n_pad, c});
-    for (int k = 0; k < D; ++k) rate += alpha[k * n_pad + c] * half_diff[k * n_pad + c];
+    T rate = dyn.hamiltonian(x, StridedRead<T>{mean, m, c});
+    for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * half_diff[k * m + c];
     if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
     if constexpr (Final && Avoid == AvoidMode::MinWithL) {
@@ -211,9 +224,117 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
   return change;
 }
 
+// The last axis of one line: pads it with W ghost nodes on each side, then evaluates every
+// interface c - 1/2 for c in [0, n_last], giving D+ at node c - 1 and D- at node c (rounded up
+// to whole SIMD lanes, so no interface falls into a scalar remainder loop).
+template <class Scheme, class T, int D, int W>
+void differentiate_along_line(const Grid& g, const T* row, int64_t n_last, T inv_dx, LineScratch<T, D, W>& s) {
+  T* pad = s.padded.data();
+  std::copy(row, row + n_last, pad + W);
+  for (int m = 1; m <= W; ++m) {
+    if (g.periodic()[D - 1]) {
+      pad[W - m] = row[((n_last - m) % n_last + n_last) % n_last];
+      pad[W + n_last - 1 + m] = row[(m - 1) % n_last];
+    } else {
+      pad[W - m] = extrapolate(row[0], row[1], m);
+      pad[W + n_last - 1 + m] = extrapolate(row[n_last - 1], row[n_last - 2], m);
+    }
+  }
+  T* dm = s.d_minus() + (D - 1) * s.stride;
+  T* dp = s.d_plus() + (D - 1) * s.stride;
+  const T* left = pad + W - 1;  // left[c] is node c - 1, the interface's left node
+  const int64_t interfaces = padded_length(n_last + 1);
+#pragma GCC ivdep
+  for (int64_t c = 0; c < interfaces; ++c) {
+    auto at = [=](int j) { return left[c + j]; };
+    const auto d = Scheme::template interface<T>(at, inv_dx);
+    dp[c - 1] = d.plus_left;
+    dm[c] = d.minus_right;
+  }
+}
+
+// The interfaces between consecutive lines of a stencil along an outer axis, node by node:
+// lines[j + W - 1][c] is v[i + j][c] for j in [1 - W, W]. Not inlined, so that an interface's
+// derivatives come from the same machine code whether it is carried or computed again (inlined
+// copies may fuse multiply-adds differently, and 1 and 2 threads must agree bit for bit).
+template <class Scheme, class T>
+[[gnu::noinline]] void interfaces_between_lines(const T* const* lines, int64_t n_pad, T inv_dx, T* __restrict plus_left,
+                                                T* __restrict minus_right) {
+  constexpr int W = Scheme::kWidth;
+#pragma GCC ivdep
+  for (int64_t c = 0; c < n_pad; ++c) {
+    auto at = [=](int j) { return lines[j + W - 1][c]; };
+    const auto d = Scheme::template interface<T>(at, inv_dx);
+    plus_left[c] = d.plus_left;
+    minus_right[c] = d.minus_right;
+  }
+}
+
+// Outer axis k of one line at index i along k: D+ from the interface i + 1/2, D- from i - 1/2.
+// The interface i + 1/2 also gives D- of the line one step further along k, which is kept in
+// the carry ring until that line comes; `carried` says whether this line's D- is waiting there
+// (the line before it along k was done by this thread in this chunk), else it is computed.
+template <class Scheme, class T, int D, int W>
+void differentiate_across_lines(const Grid& g, const T* row, const LineContext<T, D>& ctx, int k, int64_t n_pad,
+                                T inv_dx, bool carried, T* carry, LineScratch<T, D, W>& s) {
+  const int64_t n = g.shape()[k];
+  const int64_t stride = g.strides()[k];
+  const int64_t i = ctx.idx[k];
+  const T* lines_at[2 * W + 1];  // lines_at[j + W]: the line j steps along axis k, j in [-W, W]
+  for (int j = -W; j <= W; ++j) {
+    const int64_t ij = i + j;
+    if (ij >= 0 && ij < n) {
+      lines_at[j + W] = row + j * stride;
+    } else if (g.periodic()[k]) {
+      const int64_t wrapped = ((ij % n) + n) % n;
+      lines_at[j + W] = row + (wrapped - i) * stride;
+    } else {
+      const bool below = ij < 0;
+      const T* edge = row + ((below ? 0 : n - 1) - i) * stride;
+      const T* inner = edge + (below ? stride : -stride);
+      const int m = static_cast<int>(below ? -ij : ij - (n - 1));
+      T* ghost = s.ghosts.data() + (j + W) * n_pad;
+      for (int64_t c = 0; c < n_pad; ++c) ghost[c] = extrapolate(edge[c], inner[c], m);
+      lines_at[j + W] = ghost;
+    }
+  }
+  T* dm = s.d_minus() + k * s.stride;
+  T* dp = s.d_plus() + k * s.stride;
+  if constexpr (!Scheme::kCarryInterfaces) {  // cheaper to compute both interfaces than to carry one
+#pragma GCC ivdep
+    for (int64_t c = 0; c < n_pad; ++c) {
+      dm[c] = Scheme::template interface<T>([=](int j) { return lines_at[j - 1 + W][c]; }, inv_dx).minus_right;
+      dp[c] = Scheme::template interface<T>([=](int j) { return lines_at[j + W][c]; }, inv_dx).plus_left;
+    }
+    return;
+  }
+  if (carried) {
+    std::copy(carry, carry + n_pad, dm);
+  } else {  // the interface i - 1/2; its D+ (of the line before) is not needed
+    interfaces_between_lines<Scheme>(lines_at, n_pad, inv_dx, s.result.data(), dm);
+  }
+  interfaces_between_lines<Scheme>(lines_at + 1, n_pad, inv_dx, dp, carry);
+}
+
+// Lines per chunk of a sweep. A thread walks a chunk's lines in order, so the interfaces it
+// shares with the next line along an outer axis are computed once; only a chunk's first lines
+// along each axis compute them twice. A few chunks per thread, dealt out dynamically, keep a
+// thread descheduled on a shared machine from stalling the rest.
+inline int64_t chunk_lines(int64_t lines) {
+#ifdef _OPENMP
+  const int64_t threads = omp_get_max_threads();
+#else
+  const int64_t threads = 1;
+#endif
+  const int64_t chunks = threads > 1 ? 4 * threads : 1;
+  return std::max<int64_t>(1, (lines + chunks - 1) / chunks);
+}
+
 // One Runge-Kutta stage: out = a * u0 + b * (in + dt * rate(in)) at every node, where rate is
 // the Lax-Friedrichs numerical Hamiltonian. On the final stage applies the avoid term and
-// returns max |out - u0|; otherwise returns 0.
+// returns max |out - u0|; otherwise returns 0. Every interface's derivatives are a function of
+// the values around it alone, whether carried or computed again, so the result does not depend
+// on the number of threads or the chunks.
 template <class Dyn, class T, class Scheme, Dissipation Diss, AvoidMode Avoid>
 T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, const T* u0, const T* l, T a,
         T b, T dt, bool final_stage, T* out) {
@@ -222,87 +343,42 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
   const int64_t n_last = g.shape()[D - 1];
   const int64_t n_pad = padded_length(n_last);
   const int64_t lines = g.size() / n_last;
+  int64_t lines_along[D];  // lines between neighbours along each outer axis
   T inv_dx[D];
-  for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
+  for (int k = 0; k < D; ++k) {
+    lines_along[k] = g.strides()[k] / n_last;
+    inv_dx[k] = T(1.0 / g.spacing()[k]);
+  }
+  const int64_t per_chunk = chunk_lines(lines);
+  const int64_t chunks = (lines + per_chunk - 1) / per_chunk;
   T max_change = 0;
 
 #pragma omp parallel reduction(max : max_change)
   {
-    LineScratch<T, D, W> s(n_pad);
+    LineScratch<T, D, W> s(n_pad, lines_along, Scheme::kCarryInterfaces);
     LineContext<T, D> ctx;
-#pragma omp for schedule(dynamic, 32)  // dynamic: a descheduled thread on a shared machine does not stall the rest
-    for (int64_t line = 0; line < lines; ++line) {
-      make_line<T, D>(g, tab, line, ctx);
-      const T* row = in + ctx.offset;
-
-      // Last axis: pad the line with ghost nodes, then differentiate along it.
-      {
-        T* pad = s.padded.data();
-        std::copy(row, row + n_last, pad + W);
-        for (int m = 1; m <= W; ++m) {
-          if (g.periodic()[D - 1]) {
-            pad[W - m] = row[((n_last - m) % n_last + n_last) % n_last];
-            pad[W + n_last - 1 + m] = row[(m - 1) % n_last];
-          } else {
-            pad[W - m] = extrapolate(row[0], row[1], m);
-            pad[W + n_last - 1 + m] = extrapolate(row[n_last - 1], row[n_last - 2], m);
-          }
+#pragma omp for schedule(dynamic, 1)
+    for (int64_t chunk = 0; chunk < chunks; ++chunk) {
+      const int64_t first = chunk * per_chunk;
+      const int64_t end = std::min(lines, first + per_chunk);
+      for (int64_t line = first; line < end; ++line) {
+        make_line<T, D>(g, tab, line, ctx);
+        const T* row = in + ctx.offset;
+        differentiate_along_line<Scheme>(g, row, n_last, inv_dx[D - 1], s);
+        for (int k = 0; k < D - 1; ++k) {
+          const bool carried = ctx.idx[k] > 0 && line - lines_along[k] >= first;
+          T* carry = Scheme::kCarryInterfaces ? s.carry[k].data() + (line % lines_along[k]) * n_pad : nullptr;
+          differentiate_across_lines<Scheme>(g, row, ctx, k, n_pad, inv_dx[k], carried, carry, s);
         }
-        T* dm = s.d_minus.data() + (D - 1) * n_pad;
-        T* dp = s.d_plus.data() + (D - 1) * n_pad;
-        const T* centre = pad + W;
-        const T h = inv_dx[D - 1];
-#pragma omp simd
-        for (int64_t c = 0; c < n_pad; ++c) {
-          auto at = [&](int j) { return centre[c + j]; };
-          const auto d = Scheme::derivatives(at, h);
-          dm[c] = d.minus;
-          dp[c] = d.plus;
-        }
+        // Lax-Friedrichs Hamiltonian and the stage update.
+        const T line_change =
+            final_stage
+                ? update_line<Dyn, T, Diss, Avoid, true>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
+                                                         l + ctx.offset, a, b, dt, out + ctx.offset)
+                : update_line<Dyn, T, Diss, Avoid, false>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
+                                                          l + ctx.offset, a, b, dt, out + ctx.offset);
+        max_change = std::max(max_change, line_change);
       }
-
-      // Outer axes: gather the stencil of whole neighbouring lines.
-      for (int k = 0; k < D - 1; ++k) {
-        const int64_t n = g.shape()[k];
-        const int64_t stride = g.strides()[k];
-        const int64_t i = ctx.idx[k];
-        const T* lines_at[2 * W + 1];
-        for (int j = -W; j <= W; ++j) {
-          const int64_t ij = i + j;
-          if (ij >= 0 && ij < n) {
-            lines_at[j + W] = row + j * stride;
-          } else if (g.periodic()[k]) {
-            const int64_t wrapped = ((ij % n) + n) % n;
-            lines_at[j + W] = row + (wrapped - i) * stride;
-          } else {
-            const bool below = ij < 0;
-            const T* edge = row + ((below ? 0 : n - 1) - i) * stride;
-            const T* inner = edge + (below ? stride : -stride);
-            const int m = static_cast<int>(below ? -ij : ij - (n - 1));
-            T* ghost = s.ghosts.data() + (j + W) * n_pad;
-            for (int64_t c = 0; c < n_pad; ++c) ghost[c] = extrapolate(edge[c], inner[c], m);
-            lines_at[j + W] = ghost;
-          }
-        }
-        T* dm = s.d_minus.data() + k * n_pad;
-        T* dp = s.d_plus.data() + k * n_pad;
-        const T h = inv_dx[k];
-#pragma omp simd
-        for (int64_t c = 0; c < n_pad; ++c) {
-          auto at = [&](int j) { return lines_at[j + W][c]; };
-          const auto d = Scheme::derivatives(at, h);
-          dm[c] = d.minus;
-          dp[c] = d.plus;
-        }
-      }
-
-      // Lax-Friedrichs Hamiltonian and the stage update.
-      const T line_change =
-          final_stage ? update_line<Dyn, T, Diss, Avoid, true>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
-                                                               l + ctx.offset, a, b, dt, out + ctx.offset)
-                      : update_line<Dyn, T, Diss, Avoid, false>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
-                                                                l + ctx.offset, a, b, dt, out + ctx.offset);
-      max_change = std::max(max_change, line_change);
     }
   }
   return max_change;

@@ -1,122 +1,152 @@
 // Upwind one-sided derivative approximations (Osher & Fedkiw, "Level Set Methods", ch. 3).
 //
-// Each scheme reads a stencil v[-W..W] around a node (through `at(j)`, j in [-W, W]) and returns
-// the left-biased derivative D- and the right-biased D+. Schemes are types, so the solver's
-// sweep is compiled once per scheme with no branch in the inner loop.
+// Each scheme is written per interface, the half-node between nodes i and i+1: it reads the
+// stencil v[i+1-W .. i+W] (through `at(j)`, j in [1 - W, W], at(0) = v[i]) and returns the
+// right-biased derivative D+ at node i and the left-biased derivative D- at node i+1. The two
+// read the same values, and their smoothness indicators are the same set (mirrored), so
+// computing them together costs little more than one of them; a sweep evaluates every interface
+// once and each node takes its D- and D+ from the interfaces on either side (kCarryInterfaces:
+// whether it keeps an interface for the next line along an outer axis rather than computing it
+// again, which is cheaper only for first order). Schemes are types,
+// so the solver's sweep is compiled once per scheme with no branch in the inner loop.
 #pragma once
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <type_traits>
 
 namespace hjspar {
 
 enum class UpwindScheme { FirstOrder, ENO2, WENO3, WENO5 };
 
-struct OneSided {
-  template <class T>
-  struct Pair {
-    T minus, plus;
-  };
+template <class T>
+struct InterfaceDerivatives {
+  T plus_left;    // D+ at node i
+  T minus_right;  // D- at node i+1
 };
+
+namespace detail {
+
+template <class T>
+inline T sq(T x) { return x * x; }
+
+// 2^-floor(log2 x) for a positive normal x, from its exponent bits. Multiplying by it rescales x
+// into [1, 2) exactly (no rounding), so it changes no result, only keeps products in range.
+template <class T>
+inline T inverse_power_of_two(T x) {
+  using Bits = std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>;
+  constexpr int kMantissa = std::numeric_limits<T>::digits - 1;
+  constexpr Bits kExponentMask = ((Bits(1) << (sizeof(T) * 8 - 1)) - 1) & ~((Bits(1) << kMantissa) - 1);
+  constexpr Bits kTwiceBias = Bits(2 * std::numeric_limits<T>::max_exponent - 2) << kMantissa;
+  Bits bits;
+  std::memcpy(&bits, &x, sizeof(T));
+  bits = kTwiceBias - (bits & kExponentMask);
+  T out;
+  std::memcpy(&out, &bits, sizeof(T));
+  return out;
+}
+
+// f n1 / d1 and f n2 / d2 with one division (callers keep d1 * d2 well inside the float range).
+template <class T>
+inline InterfaceDerivatives<T> two_quotients(T n1, T d1, T n2, T d2, T f = T(1)) {
+  const T inv = f / (d1 * d2);
+  return {n1 * (d2 * inv), n2 * (d1 * inv)};
+}
+
+}  // namespace detail
 
 struct FirstOrderScheme {
   static constexpr int kWidth = 1;
+  static constexpr bool kCarryInterfaces = false;
   template <class T, class At>
-  static OneSided::Pair<T> derivatives(const At& at, T inv_dx) {
-    const T v0 = at(0);
-    return {(v0 - at(-1)) * inv_dx, (at(1) - v0) * inv_dx};
+  static InterfaceDerivatives<T> interface(const At& at, T inv_dx) {
+    const T d = (at(1) - at(0)) * inv_dx;
+    return {d, d};
   }
 };
 
+// Second-order ENO: the first difference corrected by the smaller of the two curvatures.
 struct ENO2Scheme {
   static constexpr int kWidth = 2;
+  static constexpr bool kCarryInterfaces = true;
   template <class T>
   static T min_abs(T a, T b) { return std::abs(a) <= std::abs(b) ? a : b; }
   template <class T, class At>
-  static OneSided::Pair<T> derivatives(const At& at, T inv_dx) {
-    const T vm2 = at(-2), vm1 = at(-1), v0 = at(0), v1 = at(1), v2 = at(2);
-    const T curv_m = vm2 - T(2) * vm1 + v0;  // second differences centred at -1, 0, +1
-    const T curv_0 = vm1 - T(2) * v0 + v1;
-    const T curv_p = v0 - T(2) * v1 + v2;
+  static InterfaceDerivatives<T> interface(const At& at, T inv_dx) {
+    const T vm1 = at(-1), v0 = at(0), v1 = at(1), v2 = at(2);
+    const T curvature = min_abs(vm1 - T(2) * v0 + v1, v0 - T(2) * v1 + v2);
     const T half = T(0.5);
-    return {(v0 - vm1 + half * min_abs(curv_m, curv_0)) * inv_dx,
-            (v1 - v0 - half * min_abs(curv_0, curv_p)) * inv_dx};
+    return {(v1 - v0 - half * curvature) * inv_dx, (v1 - v0 + half * curvature) * inv_dx};
   }
 };
 
-// Third-order WENO on first differences d1..d3 (d2 the one-sided difference itself).
+// Third-order WENO on the first differences a, b, c across v[i-1..i+2] (b: across the
+// interface). D-(i+1) weighs the candidates on (a, b) and (b, c) with ideal weights 1/3 and 2/3;
+// D+(i) is its mirror image. Weights c_k / (s_k + eps)^2 are multiplied through by the product
+// of both (s_k + eps)^2, after scaling into [1, 2) (see WENO5Scheme).
 struct WENO3Scheme {
   static constexpr int kWidth = 2;
-  template <class T>
-  static T weno3(T d1, T d2, T d3) {
-    const T eps = T(1e-6) * std::max({d1 * d1, d2 * d2, d3 * d3}) + T(1e-18);
-    const T s0 = (d2 - d1) * (d2 - d1), s1 = (d3 - d2) * (d3 - d2);
-    const T a0 = T(1.0 / 3.0) / ((s0 + eps) * (s0 + eps));
-    const T a1 = T(2.0 / 3.0) / ((s1 + eps) * (s1 + eps));
-    const T p0 = T(-0.5) * d1 + T(1.5) * d2, p1 = T(0.5) * (d2 + d3);
-    return (a0 * p0 + a1 * p1) / (a0 + a1);
-  }
+  static constexpr bool kCarryInterfaces = true;
   template <class T, class At>
-  static OneSided::Pair<T> derivatives(const At& at, T inv_dx) {
-    const T vm2 = at(-2), vm1 = at(-1), v0 = at(0), v1 = at(1), v2 = at(2);
-    const T dm1 = (vm1 - vm2) * inv_dx, d0 = (v0 - vm1) * inv_dx, d1 = (v1 - v0) * inv_dx,
-            d2 = (v2 - v1) * inv_dx;
-    return {weno3(dm1, d0, d1), weno3(d2, d1, d0)};
+  static InterfaceDerivatives<T> interface(const At& at, T inv_dx) {
+    using detail::sq;
+    const T a = (at(0) - at(-1)) * inv_dx, b = (at(1) - at(0)) * inv_dx, c = (at(2) - at(1)) * inv_dx;
+    const T eps = T(1e-6) * std::max(std::max(sq(a), sq(b)), sq(c)) + T(1e-18);
+    const T s0 = sq(b - a), s1 = sq(c - b);
+    const T scale = detail::inverse_power_of_two(s0 + s1 + eps);
+    const T r0 = sq((s0 + eps) * scale), r1 = sq((s1 + eps) * scale);
+    const T half = T(0.5);
+    const T minus_num = r1 * (T(1.5) * b - half * a) + T(2) * r0 * (half * (b + c));
+    const T plus_num = r0 * (T(1.5) * b - half * c) + T(2) * r1 * (half * (b + a));
+    return detail::two_quotients(plus_num, r0 + T(2) * r1, minus_num, r1 + T(2) * r0);
   }
 };
 
-// Fifth-order WENO (Jiang & Peng), Osher & Fedkiw eqs. 3.28-3.35, on first differences.
+// Fifth-order WENO (Jiang & Peng), Osher & Fedkiw eqs. 3.28-3.35, on the first differences
+// a..e across v[i-2..i+3] (c: across the interface).
+//
+// D-(i+1) combines the candidates on (a, b, c), (b, c, d), (c, d, e) with ideal weights
+// (0.1, 0.6, 0.3); D+(i) combines their mirror images on (e, d, c), (d, c, b), (c, b, a), whose
+// smoothness indicators are the same three in reverse order. Written for few multiplications
+// (the kernel is bound by them), with every constant factor that the normalisations cancel
+// taken out: candidates are kept times 6, smoothness indicators times 4 (and eps with them), and
+// the weights c_k / (s_k + eps)^2 are multiplied through by the product of all three
+// (s_k + eps)^2, so none needs a division, after scaling s and eps into [1, 2) together
+// (which keeps those degree-8 products in range). eps is Osher & Fedkiw's relative one.
 struct WENO5Scheme {
   static constexpr int kWidth = 3;
-  static constexpr double kC = 13.0 / 12.0;
+  static constexpr bool kCarryInterfaces = true;
 
-  // Candidate third-order approximations on three consecutive differences.
-  template <class T>
-  static T poly_left(T a, T b, T c) { return a * T(1.0 / 3.0) - b * T(7.0 / 6.0) + c * T(11.0 / 6.0); }
-  template <class T>
-  static T poly_mid(T a, T b, T c) { return -a * T(1.0 / 6.0) + b * T(5.0 / 6.0) + c * T(1.0 / 3.0); }
-  template <class T>
-  static T poly_right(T a, T b, T c) { return a * T(1.0 / 3.0) + b * T(5.0 / 6.0) - c * T(1.0 / 6.0); }
-  template <class T>
-  static T sq(T x) { return x * x; }
-
-  // Combines three candidates p_k with smoothness s_k using ideal weights (0.1, 0.6, 0.3) and
-  // Osher & Fedkiw's relative epsilon. The weights c_k / (s_k + eps)^2 are normalised, so scaling
-  // s and eps together leaves them unchanged: scale into [0, 1] (keeping the products below in
-  // float range) and multiply the fractions through by their denominators (two divisions, not four).
-  template <class T>
-  static T combine(T p1, T p2, T p3, T s1, T s2, T s3, T max_sq_diff) {
-    const T eps = T(1e-6) * max_sq_diff + T(1e-20);
-    const T scale = T(1) / (s1 + s2 + s3 + eps);
-    const T r1 = sq((s1 + eps) * scale), r2 = sq((s2 + eps) * scale), r3 = sq((s3 + eps) * scale);
-    const T a1 = T(0.1) * r2 * r3, a2 = T(0.6) * r1 * r3, a3 = T(0.3) * r1 * r2;
-    return (a1 * p1 + a2 * p2 + a3 * p3) / (a1 + a2 + a3);
-  }
-
-  // D- reads the differences d0..d4 and D+ the mirrored d5..d1; they share two candidates and
-  // two curvature terms, computed once here.
   template <class T, class At>
-  static OneSided::Pair<T> derivatives(const At& at, T inv_dx) {
-    T d[6];  // d[k] = (v[k-2] - v[k-3]) / dx: the differences across the stencil
-    for (int k = 0; k < 6; ++k) d[k] = (at(k - 2) - at(k - 3)) * inv_dx;
-    const T c = T(kC);
-    const T curv_012 = sq(d[0] - T(2) * d[1] + d[2]), curv_123 = sq(d[1] - T(2) * d[2] + d[3]);
-    const T curv_234 = sq(d[2] - T(2) * d[3] + d[4]), curv_345 = sq(d[3] - T(2) * d[4] + d[5]);
-    const T shared_mid = poly_mid(d[1], d[2], d[3]);    // D-'s second candidate, D+'s third
-    const T shared_right = poly_right(d[2], d[3], d[4]);  // D-'s third candidate, D+'s second
-    const T inner_max = std::max(std::max(sq(d[1]), sq(d[2])), std::max(sq(d[3]), sq(d[4])));
-
-    const T minus = combine(poly_left(d[0], d[1], d[2]), shared_mid, shared_right,
-                            c * curv_012 + T(0.25) * sq(d[0] - T(4) * d[1] + T(3) * d[2]),
-                            c * curv_123 + T(0.25) * sq(d[1] - d[3]),
-                            c * curv_234 + T(0.25) * sq(T(3) * d[2] - T(4) * d[3] + d[4]),
-                            std::max(inner_max, sq(d[0])));
-    const T plus = combine(poly_left(d[5], d[4], d[3]), shared_right, shared_mid,
-                           c * curv_345 + T(0.25) * sq(d[5] - T(4) * d[4] + T(3) * d[3]),
-                           c * curv_234 + T(0.25) * sq(d[4] - d[2]),
-                           c * curv_123 + T(0.25) * sq(T(3) * d[3] - T(4) * d[2] + d[1]),
-                           std::max(inner_max, sq(d[5])));
-    return {minus, plus};
+  static InterfaceDerivatives<T> interface(const At& at, T inv_dx) {
+    using detail::sq;
+    // First differences (value units) and their differences.
+    const T a = at(-1) - at(-2), b = at(0) - at(-1), c = at(1) - at(0), d = at(2) - at(1), e = at(3) - at(2);
+    const T ab = b - a, bc = c - b, cd = d - c, de = e - d;
+    // 6 x the candidates: 2a - 7b + 11c, -b + 5c + 2d, 2c + 5d - e, and mirrored.
+    const T left = T(11) * c + (T(-7) * b + (a + a)), mid = T(5) * c + ((d + d) - b), right = T(5) * d + ((c + c) - e);
+    const T left_m = T(11) * c + (T(-7) * d + (e + e)), mid_m = T(5) * c + ((b + b) - d),
+            right_m = T(5) * b + ((c + c) - a);
+    // 4 x the smoothness indicators, 13/12 (x - 2y + z)^2 + 1/4 (...)^2 each.
+    const T k = T(13.0 / 3.0);
+    const T s0 = (k * (bc - ab)) * (bc - ab) + sq(T(3) * bc - ab);
+    const T s1 = (k * (cd - bc)) * (cd - bc) + sq(cd + bc);
+    const T s2 = (k * (de - cd)) * (de - cd) + sq(de - T(3) * cd);
+    const T max_abs = std::max(std::max(std::max(std::abs(a), std::abs(b)), std::max(std::abs(d), std::abs(e))),
+                               std::abs(c));
+    // 4 x (1e-6 max diff^2 + 1e-20), the diffs in derivative units; the division is loop-invariant.
+    const T eps = T(4e-6) * sq(max_abs) + T(4e-20) / sq(inv_dx);
+    const T scale = detail::inverse_power_of_two(s0 + s1 + s2 + eps);
+    const T r0 = sq((s0 + eps) * scale), r1 = sq((s1 + eps) * scale), r2 = sq((s2 + eps) * scale);
+    // Stencil k's weight is its ideal weight times the product of the other two r.
+    const T w0 = r1 * r2, w1 = T(6) * (r0 * r2), w2 = r0 * r1;
+    const T w0_3 = T(3) * w0, w2_3 = T(3) * w2;
+    const T minus_num = w0 * left + w1 * mid + w2_3 * right, minus_den = w0 + w1 + w2_3;
+    const T plus_num = w2 * left_m + w1 * mid_m + w0_3 * right_m, plus_den = w2 + w1 + w0_3;
+    return detail::two_quotients(plus_num, plus_den, minus_num, minus_den, inv_dx * T(1.0 / 6.0));
   }
 };
 
