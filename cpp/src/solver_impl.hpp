@@ -99,24 +99,29 @@ inline void make_line(const Grid& g, const AxisTables<T>& tab, int64_t line, Lin
 
 // Views of the line scratch for node c: component k of a per-axis array lives at base[k n + c].
 template <class T>
-struct StridedRead {
-  const T* base;
-  int64_t n, c;
-  T operator[](int k) const { return base[k * n + c]; }
-};
-template <class T>
 struct StridedWrite {
   T* base;
   int64_t n, c;
   T& operator[](int k) const { return base[k * n + c]; }
 };
-// The local costate box [p - |h|, p + |h|] from the mean p and half-difference h of D- and D+.
+// The Lax-Friedrichs costate (D- + D+) / 2 from the one-sided derivatives.
+template <class T>
+struct MeanCostate {
+  const T* minus;
+  const T* plus;
+  int64_t n, c;
+  T operator[](int k) const { return T(0.5) * (minus[k * n + c] + plus[k * n + c]); }
+};
+// The local costate box [min(D-, D+), max(D-, D+)]: its lower (Sign -1) or upper corner.
 template <class T, int Sign>
 struct LocalBound {
-  const T* mean;
-  const T* half_diff;
+  const T* minus;
+  const T* plus;
   int64_t n, c;
-  T operator[](int k) const { return mean[k * n + c] + T(Sign) * std::abs(half_diff[k * n + c]); }
+  T operator[](int k) const {
+    const T dm = minus[k * n + c], dp = plus[k * n + c];
+    return Sign < 0 ? std::min(dm, dp) : std::max(dm, dp);
+  }
 };
 template <class T, int Sign>
 struct Unbounded {
@@ -154,8 +159,8 @@ struct LineScratch {
   int64_t stride;
   std::vector<T> padded;           // the line with W ghost nodes on each side (and tail padding)
   std::vector<T> ghosts;           // ghost lines for a non-periodic outer axis, by stencil slot
-  std::vector<T> minus_storage;    // D- per axis (see above), then the mean costate
-  std::vector<T> plus_storage;     // D+ per axis, then the half difference (D+ - D-) / 2
+  std::vector<T> minus_storage;    // D- per axis (see above)
+  std::vector<T> plus_storage;     // D+ per axis
   std::vector<T> alpha;            // dissipation coefficients per axis
   std::vector<T> result;           // the stage's new values for the line
   // carry[k]: for each of the last lines_along[k] lines (a ring indexed by line % lines_along[k]),
@@ -184,29 +189,23 @@ template <class Dyn, class T, Dissipation Diss, AvoidMode Avoid, bool Final, int
 T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>& s, int64_t n, int64_t n_pad,
               const T* __restrict in, const T* __restrict u0, const T* __restrict l, T a, T b, T dt,
               T* __restrict out) {
-  // D- and D+ become the mean costate and the half difference, in place.
   const int64_t m = s.stride;
-  T* __restrict mean = s.d_minus();
-  T* __restrict half_diff = s.d_plus();
+  const T* __restrict minus = s.d_minus();
+  const T* __restrict plus = s.d_plus();
   T* __restrict alpha = s.alpha.data();
   T* __restrict result = s.result.data();
-#pragma omp simd
-  for (int64_t i = 0; i < D * m; ++i) {
-    const T dm = mean[i], dp = half_diff[i];
-    mean[i] = T(0.5) * (dm + dp);
-    half_diff[i] = T(0.5) * (dp - dm);
-  }
 #pragma omp simd
   for (int64_t c = 0; c < n_pad; ++c) {
     const auto x = ctx.node(c);
     if constexpr (Diss == Dissipation::Local) {
-      dyn.max_abs_partials(x, LocalBound<T, -1>{mean, half_diff, m, c}, LocalBound<T, 1>{mean, half_diff, m, c},
+      dyn.max_abs_partials(x, LocalBound<T, -1>{minus, plus, m, c}, LocalBound<T, 1>{minus, plus, m, c},
                            StridedWrite<T>{alpha, m, c});
     } else {
       dyn.max_abs_partials(x, Unbounded<T, -1>{}, Unbounded<T, 1>{}, StridedWrite<T>{alpha, m, c});
     }
-    T rate = dyn.hamiltonian(x, StridedRead<T>{mean, m, c});
-    for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * half_diff[k * m + c];
+    // H at the mean costate plus the dissipation sum_k alpha_k (D+ - D-) / 2.
+    T rate = dyn.hamiltonian(x, MeanCostate<T>{minus, plus, m, c});
+    for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * (T(0.5) * (plus[k * m + c] - minus[k * m + c]));
     if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
     if constexpr (Final && Avoid == AvoidMode::MinWithL) {
