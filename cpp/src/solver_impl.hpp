@@ -169,8 +169,9 @@ struct LineScratch {
   // n: the padded line length; lines_along[k]: lines between neighbours along outer axis k;
   // carries: whether the scheme carries interfaces (else the carry rings stay empty).
   LineScratch(int64_t n, const int64_t* lines_along, bool carries)
-      : stride(n + kLanes), padded(n + kLanes + 2 * W, T(0)), ghosts((2 * W + 1) * n), minus_storage(kLanes + D * stride),
-        plus_storage(kLanes + D * stride), alpha(D * stride), result(n), carry(D > 1 ? D - 1 : 0) {
+      : stride(n + kLanes), padded(n + kLanes + 2 * W, T(0)), ghosts((2 * W + 1) * n),
+        minus_storage(kLanes + D * stride), plus_storage(kLanes + D * stride), alpha(D * stride), result(n),
+        carry(D > 1 ? D - 1 : 0) {
     for (int k = 0; k + 1 < D && carries; ++k) carry[k].assign(lines_along[k] * n, T(0));
   }
   T* d_minus() { return minus_storage.data() + kLanes; }
@@ -243,6 +244,8 @@ void differentiate_along_line(const Grid& g, const T* row, int64_t n_last, T inv
   T* dp = s.d_plus() + (D - 1) * s.stride;
   const T* left = pad + W - 1;  // left[c] is node c - 1, the interface's left node
   const int64_t interfaces = padded_length(n_last + 1);
+  // ivdep rather than omp simd in the interface loops: under omp simd GCC keeps the stencil
+  // accessor in per-lane memory and leaves the loop scalar.
 #pragma GCC ivdep
   for (int64_t c = 0; c < interfaces; ++c) {
     auto at = [=](int j) { return left[c + j]; };
@@ -257,8 +260,8 @@ void differentiate_along_line(const Grid& g, const T* row, int64_t n_last, T inv
 // derivatives come from the same machine code whether it is carried or computed again (inlined
 // copies may fuse multiply-adds differently, and 1 and 2 threads must agree bit for bit).
 template <class Scheme, class T>
-[[gnu::noinline]] void interfaces_between_lines(const T* const* lines, int64_t n_pad, T inv_dx, T* __restrict plus_left,
-                                                T* __restrict minus_right) {
+[[gnu::noinline]] void interfaces_between_lines(const T* const* lines, int64_t n_pad, T inv_dx,
+                                                T* __restrict plus_left, T* __restrict minus_right) {
   constexpr int W = Scheme::kWidth;
 #pragma GCC ivdep
   for (int64_t c = 0; c < n_pad; ++c) {
