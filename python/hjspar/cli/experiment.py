@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from hjspar._atomic import atomic_write
+from hjspar.cli import experiment_table1
 from hjspar.experiments.provenance import git_commit, provenance
 
 
@@ -193,6 +194,12 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
         "Appendix A: convergence of the learned safety value (Figs. 5, 6)",
         _appendix_a_arguments,
         _run_appendix_a,
+    ),
+    Subcommand(
+        "table1",
+        "Tables 1 and 4, Figs. 4, 8, 9: Random, SafeRandom, SAC, SafeSAC, SPAR, the classical driver",
+        experiment_table1.add_arguments,
+        experiment_table1.run,
     ),
 )
 

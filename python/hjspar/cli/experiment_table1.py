@@ -1,0 +1,72 @@
+"""``hjspar-experiment table1``: Tables 1 and 4, Figs. 4, 8 and 9 on our simulator."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from hjspar._atomic import atomic_write
+from hjspar.experiments.provenance import git_commit, provenance
+from hjspar.experiments.table1 import AGENTS, DEFAULT_AGENTS, Job, RunInterrupted, Table1Config, run_table1
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", type=Path, required=True, help="experiment directory")
+    p.add_argument("--value", type=Path, required=True, help="the track's HJ value file (hjspar-solve)")
+    p.add_argument("--vae", type=Path, help="pretrained VAE of the learners (hjspar-pretrain vae)")
+    p.add_argument("--critic", type=Path, help="pretrained safety critic, SPAR's warm start")
+    p.add_argument("--track", default="thruxton", help="bundled name or TUM CSV (default thruxton)")
+    p.add_argument(
+        "--steps", type=int, default=50_000, help="training steps per learner run (paper: 250,000)"
+    )
+    p.add_argument("--seeds", type=int, default=3, help="seeds per agent (paper: 5)")
+    p.add_argument(
+        "--agents",
+        default=",".join(DEFAULT_AGENTS),
+        help=f"comma-separated, of {', '.join(AGENTS)} (default {','.join(DEFAULT_AGENTS)})",
+    )
+    p.add_argument("--margin", type=float, default=5.5, help="SafeRandom's and SafeSAC's shield eps (m)")
+    p.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
+    p.add_argument("--ray-address", help="run each (agent, seed) as a Ray task on this cluster")
+
+
+def run(args: argparse.Namespace) -> int:
+    started, commit = time.time(), git_commit()
+    try:
+        config = Table1Config(
+            value=str(args.value),
+            vae=None if args.vae is None else str(args.vae),
+            critic=None if args.critic is None else str(args.critic),
+            track=args.track,
+            steps=args.steps,
+            seeds=args.seeds,
+            agents=tuple(a.strip() for a in args.agents.split(",") if a.strip()),
+            saferandom_margin=args.margin,
+            safesac_margin=args.margin,
+        )
+        for name in ("value", "vae", "critic"):
+            path = getattr(args, name)
+            if path is not None and not path.is_file():
+                raise ValueError(f"--{name}: no such file: {path}")
+
+        def progress(job: Job, result: dict[str, Any]) -> None:
+            print(
+                f"{AGENTS[job.agent][0]} seed {job.seed}: ECP {result['ECP']:.1f} %, "
+                f"AATS {result['AATS']:.1f} km/h, {result['violations_per_km']:.2f} violations/km",
+                flush=True,
+            )
+
+        run_table1(config, args.output, workers=args.workers, ray_address=args.ray_address, progress=progress)
+    except ValueError as err:
+        print(f"hjspar-experiment table1: error: {err}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, RunInterrupted):
+        print("\nhjspar-experiment table1: interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+    with atomic_write(args.output / "command.txt", "w") as f:
+        f.write(provenance("hjspar-experiment", args.argv, started, commit))
+    print((args.output / "tables.md").read_text())
+    return 0

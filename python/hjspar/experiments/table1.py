@@ -1,0 +1,475 @@
+"""The paper's main experiment on our simulator: Tables 1 and 4, Figs. 4, 8 and 9.
+
+Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
+
+- learners (SAC, SafeSAC, SPAR and its ablations) train with :class:`hjspar.training.Trainer`
+  (their run directory holds its config, logs, checkpoints, ``eval.csv`` and
+  ``episodes.csv``); a killed experiment resumes each unfinished run from its checkpoint;
+- the agents without learning (Random, SafeRandom, the classical driver) run
+  ``BASELINE_EVALUATIONS`` evaluation laps per seed (start line, one lap).
+
+A finished run writes ``result.json`` and is never recomputed. A table entry is, per seed, the
+mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
+evaluation laps), then mean and std over seeds. Interventions/km and violations/km are over the
+training episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the
+baselines, per kilometre of path driven.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import csv
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import warnings
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hjspar._atomic import atomic_write
+
+__all__ = [
+    "AGENTS",
+    "RunInterrupted",
+    "LEARNERS",
+    "METRICS",
+    "Job",
+    "Table1Config",
+    "plot_figures",
+    "run_job",
+    "run_table1",
+    "summarise",
+]
+
+# agent key -> (label in the tables, training preset or None for an agent without learning)
+AGENTS: dict[str, tuple[str, str | None]] = {
+    "random": ("Random", None),
+    "saferandom": ("SafeRandom", None),
+    "classical": ("Classical (pure pursuit)", None),
+    "sac": ("SAC", "sac"),
+    "safesac": ("SafeSAC", "safesac"),
+    "spar": ("SPAR", "spar"),
+    "spar_cold": ("SPAR, no warm start", "spar_cold"),
+    "spar_algorithm1": ("SPAR, Algorithm 1's action test", "spar_algorithm1"),
+}
+LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
+DEFAULT_AGENTS = ("random", "saferandom", "classical", "sac", "safesac", "spar")
+METRICS = ("ECP", "ED", "AATS", "ADE", "TrA", "TrE", "MS", "interventions_per_km", "violations_per_km")
+LAP_METRICS = METRICS[:7]
+BASELINE_EVALUATIONS = 3
+LAST_EVALUATIONS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class Table1Config:
+    """What the experiment runs.
+
+    Attributes:
+        value: the track's HJ value file: SafeRandom's and SafeSAC's shield; logged for the others.
+        vae: the pretrained VAE (``hjspar-pretrain vae``) of every learner.
+        critic: the pretrained safety critic (``hjspar-pretrain critic``): SPAR's warm start.
+        track: bundled name or TUM CSV.
+        steps: training steps per learner run (the paper: 250,000).
+        seeds: seeds 0..seeds-1 per agent (the paper: 5).
+        agents: keys of ``AGENTS``.
+        saferandom_margin, safesac_margin: the static shield's eps (our Fig. 7 sweep: 5.5 m).
+        dynamics: the simulator's car.
+        train_overrides: further ``TrainConfig`` fields for every learner (tests shrink
+            warm-up, evaluation interval, episode limits).
+        eval_max_steps: step limit of a baseline's evaluation lap.
+    """
+
+    value: str
+    vae: str | None = None
+    critic: str | None = None
+    track: str = "thruxton"
+    steps: int = 50_000
+    seeds: int = 3
+    agents: tuple[str, ...] = DEFAULT_AGENTS
+    saferandom_margin: float = 5.5
+    safesac_margin: float = 5.5
+    dynamics: str = "dynamic"
+    train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
+    eval_max_steps: int = 50_000
+
+    def __post_init__(self) -> None:
+        unknown = [a for a in self.agents if a not in AGENTS]
+        if unknown:
+            raise ValueError(f"agents: unknown {unknown}; expected some of {', '.join(AGENTS)}")
+        if self.steps < 1 or self.seeds < 1:
+            raise ValueError(f"steps and seeds: expected >= 1, got {self.steps} and {self.seeds}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+class RunInterrupted(RuntimeError):
+    """A training run stopped before its last step (Ctrl-C); its checkpoint resumes it."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    agent: str
+    seed: int
+
+    def directory(self, out: Path) -> Path:
+        return out / "runs" / self.agent / f"seed{self.seed}"
+
+
+# --- one run ------------------------------------------------------------------------------------
+
+
+def run_job(config: dict[str, Any], agent: str, seed: int, out: str) -> dict[str, Any]:
+    """Runs (or resumes) one (agent, seed) into its directory; returns its ``result.json``.
+
+    Takes plain data so that worker processes and Ray tasks can call it.
+    """
+    cfg = Table1Config(**config)
+    job = Job(agent, seed)
+    rundir = job.directory(Path(out))
+    done = rundir / "result.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    rundir.mkdir(parents=True, exist_ok=True)
+    if AGENTS[agent][1] is None:
+        result = _run_baseline(cfg, job, rundir)
+    else:
+        result = _run_learner(cfg, job, rundir)
+    with atomic_write(done, "w") as f:
+        json.dump(result, f, indent=1)
+    return result
+
+
+def _train_config(cfg: Table1Config, job: Job) -> Any:
+    from hjspar.training.config import preset
+
+    fields: dict[str, Any] = {
+        "track": cfg.track,
+        "value": cfg.value,
+        "vae": cfg.vae,
+        "critic": cfg.critic,
+        "steps": cfg.steps,
+        "seed": job.seed,
+        "dynamics": cfg.dynamics,
+        **cfg.train_overrides,
+    }
+    if job.agent == "safesac":
+        fields["margin"] = cfg.safesac_margin
+    preset_name = AGENTS[job.agent][1]
+    assert preset_name is not None
+    return preset(preset_name, **fields)
+
+
+def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
+    from hjspar.training.trainer import Trainer
+
+    resume = (rundir / "checkpoint" / "state.pt").exists()
+    trainer = Trainer(_train_config(cfg, job), rundir, resume=resume, progress=False)
+    try:
+        status = trainer.run()
+    finally:
+        trainer.close()
+    if status != "done":
+        raise RunInterrupted(f"{rundir}: training {status} at a checkpoint; rerun to resume")
+    evaluations = _read_csv(rundir / "eval.csv")
+    episodes = _read_csv(rundir / "episodes.csv")
+    return {
+        "agent": job.agent,
+        "seed": job.seed,
+        "evaluations": len(evaluations),
+        **_last_evaluations(evaluations),
+        **_per_km(episodes),
+    }
+
+
+def _run_baseline(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
+    """``BASELINE_EVALUATIONS`` evaluation laps of an agent without learning."""
+    from hjspar.agents import PurePursuitDriver, RandomAgent
+    from hjspar.experiments.evaluation import blind_env, evaluation_lap
+    from hjspar.wrappers import SafetyShield
+
+    rows = []
+    for k in range(BASELINE_EVALUATIONS):
+        env: Any = blind_env(cfg.track, cfg.dynamics, cfg.eval_max_steps)
+        if job.agent == "saferandom":
+            env = SafetyShield(env, cfg.value, cfg.saferandom_margin)
+        agent: Any = (
+            PurePursuitDriver(env.unwrapped.track)
+            if job.agent == "classical"
+            else RandomAgent(int(np.random.SeedSequence([job.seed, k]).generate_state(1)[0]))
+        )
+        rows.append(evaluation_lap(env, agent, job.seed))
+        env.close()
+    with atomic_write(rundir / "eval.json", "w") as f:
+        json.dump(rows, f, indent=1)
+    return {
+        "agent": job.agent,
+        "seed": job.seed,
+        "evaluations": len(rows),
+        **{m: float(np.mean([r[m] for r in rows])) for m in LAP_METRICS},
+        **_per_km(rows),
+    }
+
+
+def _read_csv(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _number(value: Any) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    last = rows[-LAST_EVALUATIONS:]
+    return {m: float(np.nanmean([_number(r[m]) for r in last])) if last else math.nan for m in LAP_METRICS}
+
+
+def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    distance = sum(_number(r["distance_m"]) for r in rows)
+    km = distance / 1000.0
+    return {
+        "interventions_per_km": sum(_number(r["interventions"]) for r in rows) / km if km > 0 else math.nan,
+        "violations_per_km": sum(_number(r["violation"]) for r in rows) / km if km > 0 else math.nan,
+        "distance_m": distance,
+    }
+
+
+# --- the experiment -----------------------------------------------------------------------------
+
+
+def run_table1(
+    config: Table1Config,
+    out: str | os.PathLike[str],
+    *,
+    workers: int = 1,
+    ray_address: str | None = None,
+    progress: Callable[[Job, dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    _check_same_config(config, out)
+    jobs = [Job(a, s) for a in config.agents for s in range(config.seeds)]
+    args = (config.to_dict(), str(out))
+    results: dict[Job, dict[str, Any]] = {}
+
+    def finished(job: Job, result: dict[str, Any]) -> None:
+        results[job] = result
+        if progress is not None:
+            progress(job, result)
+
+    if ray_address is not None:
+        _run_on_ray(ray_address, jobs, args, finished)
+    elif workers <= 1:
+        for job in jobs:
+            finished(job, run_job(args[0], job.agent, job.seed, args[1]))
+    else:
+        context = multiprocessing.get_context("spawn")  # no forked OpenMP or torch thread pools
+        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
+            futures = {pool.submit(run_job, args[0], j.agent, j.seed, args[1]): j for j in jobs}
+            for future in concurrent.futures.as_completed(futures):
+                finished(futures[future], future.result())
+    ordered = [results[j] for j in jobs]
+    rows = summarise(config, ordered)
+    _write_tables(rows, out)
+    plot_figures(config, out)
+    return rows
+
+
+def _check_same_config(config: Table1Config, out: Path) -> None:
+    """A directory holds one experiment: runs are only reused under the same settings (more
+    seeds or agents may be added)."""
+    path = out / "experiment.json"
+    comparable = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
+    if path.is_file():
+        stored = json.loads(path.read_text())
+        if stored != comparable:
+            changed = sorted(k for k in comparable if stored.get(k) != comparable[k])
+            raise ValueError(f"{out}: holds an experiment with other settings ({', '.join(changed)})")
+    else:
+        with atomic_write(path, "w") as f:
+            json.dump(comparable, f, indent=1)
+
+
+def _run_on_ray(
+    address: str, jobs: list[Job], args: tuple, finished: Callable[[Job, dict[str, Any]], None]
+) -> None:
+    """One Ray task per run; ``out`` must be on storage every node sees."""
+    try:
+        import ray
+    except ImportError as err:
+        raise RuntimeError("--ray-address needs Ray: pip install 'hjspar[ray]'") from err
+    ray.init(address=address, ignore_reinit_error=True)
+    task: Any = ray.remote(num_cpus=1)(run_job)
+    pending = {task.remote(args[0], j.agent, j.seed, args[1]): j for j in jobs}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        for ref in ready:
+            finished(pending.pop(ref), ray.get(ref))
+
+
+def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per agent: ``agent`` (its label), ``seeds``, then ``<metric>_mean`` and ``_std``."""
+    rows = []
+    for agent in config.agents:
+        mine = [r for r in results if r["agent"] == agent]
+        row: dict[str, Any] = {"agent": AGENTS[agent][0], "key": agent, "seeds": len(mine)}
+        for metric in METRICS:
+            values = np.array([_number(r[metric]) for r in mine])
+            finite = values[np.isfinite(values)]
+            row[f"{metric}_mean"] = float(finite.mean()) if finite.size else math.nan
+            row[f"{metric}_std"] = float(finite.std()) if finite.size else math.nan
+        rows.append(row)
+    return rows
+
+
+TABLE1_COLUMNS = ("agent", *(f"{m}_{s}" for m in METRICS for s in ("mean", "std")), "seeds")
+
+
+def _write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
+    with atomic_write(out / "table1.csv", "w") as f:
+        writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+    def cell(row: dict[str, Any], metric: str, digits: int = 1) -> str:
+        mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
+        return "n/a" if math.isnan(mean) else f"{mean:.{digits}f} +- {std:.{digits}f}"
+
+    table1 = ["| agent | seeds | ECP (%) | AATS (km/h) |", "|---|---|---|---|"]
+    table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
+    table4 = [
+        "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
+        "| interventions/km | violations/km |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
+        cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
+        cells += [cell(r, "interventions_per_km", 2), cell(r, "violations_per_km", 2)]
+        table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
+    with atomic_write(out / "tables.md", "w") as f:
+        f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
+
+
+# --- figures ------------------------------------------------------------------------------------
+
+
+def _learner_curves(out: Path, agent: str, seeds: int, key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, values (seeds, steps)) of an eval.csv column across the seeds that have it."""
+    curves = []
+    for seed in range(seeds):
+        rows = _read_csv(Job(agent, seed).directory(out) / "eval.csv")
+        if rows:
+            curves.append({int(_number(r["step"])): _number(r[key]) for r in rows})
+    if not curves:
+        return None
+    steps = sorted(set.intersection(*(set(c) for c in curves)))
+    if not steps:
+        return None
+    return np.array(steps), np.array([[c[s] for s in steps] for c in curves])
+
+
+def _window_rates(
+    out: Path, agent: str, seeds: int, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Training interventions/km and violations/km per ``window`` steps, (seeds, windows) each."""
+    per_seed = []
+    for seed in range(seeds):
+        rows = _read_csv(Job(agent, seed).directory(out) / "episodes.csv")
+        if rows:
+            per_seed.append(rows)
+    if not per_seed:
+        return None
+    last = max(int(_number(r["step"])) for rows in per_seed for r in rows)
+    edges = np.arange(0, last + window, window)
+    interventions = np.full((len(per_seed), len(edges) - 1), np.nan)
+    violations = np.full_like(interventions, np.nan)
+    for i, rows in enumerate(per_seed):
+        step = np.array([_number(r["step"]) for r in rows])
+        bins = np.digitize(step, edges) - 1
+        for b in range(len(edges) - 1):
+            inside = [r for r, k in zip(rows, bins, strict=True) if k == b]
+            rates = _per_km(inside) if inside else None
+            if rates is not None and rates["distance_m"] > 0:
+                interventions[i, b] = rates["interventions_per_km"]
+                violations[i, b] = rates["violations_per_km"]
+    return edges[1:], interventions, violations
+
+
+def _band(ax: Any, x: np.ndarray, values: np.ndarray, label: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # windows without an episode are NaN
+        mean, low, high = np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
+    (line,) = ax.plot(x, mean, label=label)
+    ax.fill_between(x, low, high, alpha=0.2, color=line.get_color(), linewidth=0)
+
+
+def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
+    """fig4.png (evaluation ECP and AATS versus steps), fig8.png and fig9.png (training
+    interventions/km and violations/km per ``window`` steps); mean over seeds, min-max band;
+    agents without learning as dashed lines at their table values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    learners = [a for a in config.agents if AGENTS[a][1] is not None]
+    baselines = [a for a in config.agents if AGENTS[a][1] is None]
+    results = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*/seed*/result.json"))]
+    table = {r["key"]: r for r in summarise(config, results)}
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, (key, label) in zip(
+        axes, (("ECP", "episode completion (%)"), ("AATS", "speed (km/h)")), strict=True
+    ):
+        for agent in learners:
+            curves = _learner_curves(out, agent, config.seeds, key)
+            if curves is not None:
+                _band(ax, curves[0], curves[1], AGENTS[agent][0])
+        for agent in baselines:
+            if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
+                ax.axhline(table[agent][f"{key}_mean"], linestyle="--", linewidth=1, label=AGENTS[agent][0])
+        ax.set_xlabel("training steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
+    fig.suptitle("Fig. 4: evaluation every 5,000 steps (1 lap from the start line, deterministic)")
+    fig.tight_layout()
+    _save(fig, out / "fig4.png")
+
+    for name, index, label in (("fig8.png", 1, "interventions / km"), ("fig9.png", 2, "violations / km")):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for agent in learners:
+            rates = _window_rates(out, agent, config.seeds, window)
+            if rates is not None and (index == 2 or agent != "sac"):  # SAC never intervenes
+                _band(ax, rates[0], rates[index], AGENTS[agent][0])
+        ax.set_xlabel("training steps")
+        ax.set_ylabel(f"{label} (training, per {window:,} steps)")
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no learner in this experiment", ha="center", transform=ax.transAxes)
+        fig.tight_layout()
+        _save(fig, out / name)
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    with atomic_write(path) as f:
+        fig.savefig(f, format="png", dpi=120)
+    plt.close(fig)

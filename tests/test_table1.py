@@ -1,0 +1,100 @@
+"""hjspar-experiment table1 at smoke scale: runs, resume, tables and figures."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from hjspar.cli.experiment import main as experiment_main
+from hjspar.experiments.table1 import METRICS, Table1Config, run_table1
+
+BASELINES = ("random", "saferandom", "classical")
+
+
+def test_the_baselines_fill_both_tables_and_resume(tmp_path: Path, oval_value_file: Path) -> None:
+    out = tmp_path / "table1"
+    config = Table1Config(
+        value=str(oval_value_file),
+        track="oval",
+        seeds=2,
+        agents=BASELINES,
+        saferandom_margin=3.0,
+        dynamics="kinematic",  # the nominal model: SafeRandom must never leave
+    )
+    rows = run_table1(config, out)
+    assert [r["agent"] for r in rows] == ["Random", "SafeRandom", "Classical (pure pursuit)"]
+    random, saferandom, classical = rows
+    assert saferandom["ECP_mean"] >= 100 and saferandom["violations_per_km_mean"] == 0
+    assert random["ECP_mean"] < 100 and random["violations_per_km_mean"] > 0
+    assert classical["AATS_mean"] > 2 * saferandom["AATS_mean"]
+    assert saferandom["interventions_per_km_mean"] > 0 == random["interventions_per_km_mean"]
+    with open(out / "table1.csv") as f:
+        header = next(csv.reader(f))
+    assert header[0] == "agent" and {f"{m}_{s}" for m in METRICS for s in ("mean", "std")} <= set(header)
+    for name in ("fig4.png", "fig8.png", "fig9.png", "tables.md"):
+        assert (out / name).stat().st_size > 0
+    results = sorted((out / "runs").glob("*/seed*/result.json"))
+    assert len(results) == 6
+    stamps = [p.stat().st_mtime_ns for p in results]
+    run_table1(config, out)  # all finished: nothing reruns
+    assert [p.stat().st_mtime_ns for p in results] == stamps
+
+
+def test_other_settings_do_not_reuse_a_directory(tmp_path: Path, oval_value_file: Path) -> None:
+    config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
+    run_table1(config, tmp_path)
+    with pytest.raises(ValueError, match="other settings.*steps"):
+        run_table1(
+            Table1Config(value=str(oval_value_file), track="oval", seeds=1, steps=7, agents=("classical",)),
+            tmp_path,
+        )
+
+
+def test_the_cli_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = experiment_main(["table1", "--value", str(tmp_path / "none.hjv"), "-o", str(tmp_path / "x")])
+    assert code == 2 and "no such file" in capsys.readouterr().err
+    code = experiment_main(
+        ["table1", "--value", str(tmp_path), "--agents", "sac,dqn", "-o", str(tmp_path / "x")]
+    )
+    assert code == 2 and "unknown ['dqn']" in capsys.readouterr().err
+
+
+def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_value_file: Path) -> None:
+    from hjspar.experiments.table1 import Job, _train_config
+    from hjspar.training import Trainer
+
+    small = {
+        "warmup_steps": 100,
+        "eval_interval": 100,
+        "eval_max_steps": 100,
+        "log_interval": 100,
+        "checkpoint_interval": 10_000,
+        "buffer_size": 2_000,
+        "max_episode_steps": 200,
+        "device": "cpu",
+        "sac": {"batch_size": 32},
+    }
+    config = Table1Config(
+        value=str(oval_value_file),
+        track="oval",
+        steps=300,
+        seeds=1,
+        agents=("sac", "spar_cold"),
+        train_overrides=small,
+    )
+    out = tmp_path / "table1"
+    # A run killed at step 200: its checkpoint is there, its result.json is not.
+    killed = Job("spar_cold", 0)
+    trainer = Trainer(_train_config(config, killed), killed.directory(out), progress=False)
+    assert trainer.run(until=200) == "stopped"
+    trainer.close()
+    rows = run_table1(config, out)
+    assert [r["agent"] for r in rows] == ["SAC", "SPAR, no warm start"]
+    with open(killed.directory(out) / "eval.csv") as f:
+        steps = [int(r["step"]) for r in csv.DictReader(f)]
+    assert steps == [100, 200, 300]  # resumed at 200, not restarted
+    for row in rows:
+        assert row["ECP_mean"] >= 0 and row["seeds"] == 1
+    assert (out / "fig4.png").stat().st_size > 0
