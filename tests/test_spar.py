@@ -104,6 +104,7 @@ def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None
 def test_intervention_tests() -> None:
     spar = SPAR(SPARConfig(margin=3.0))
     obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0  # rolling at 10 m/s: above the creep speed
     action = np.array([0.5, 0.5], np.float32)
     _constant_critic(spar, 5.0)
     applied, intervened, value = spar.decide(obs, action)
@@ -121,6 +122,18 @@ def test_intervention_tests() -> None:
     assert algorithm1.decide(obs, action)[1]
     with pytest.raises(ValueError, match="intervention_test"):
         SPARConfig(intervention_test="always")  # type: ignore[arg-type]
+
+
+def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:
+    obs = np.zeros(OBSERVATION_DIM, np.float32)  # speed 0
+    action = np.array([0.5, 0.5], np.float32)
+    for creep_speed, expected_min in ((2.0, 0.3), (0.0, -1.0)):
+        spar = SPAR(SPARConfig(margin=3.0, creep_speed=creep_speed, creep_accel=0.3))
+        _constant_critic(spar, 1.0)
+        applied, intervened, _ = spar.decide(obs, action)
+        _, safe = spar.safety_value(obs)
+        assert intervened and applied[0] == pytest.approx(safe[0])  # the safety actor's steering
+        assert applied[1] == pytest.approx(max(float(safe[1]), expected_min))
 
 
 def test_penalties_before_an_intervention() -> None:

@@ -82,6 +82,11 @@ class SPARConfig:
         fixed_gamma: the safety discount with ``gamma_schedule="fixed"``.
         clipped_double_q: twin safety critics, the target the min of both (Appendix A: off).
         use_target_actor: pi'_S(x') from the safety actor's target (Algorithm 1) or pi_S itself.
+        creep_speed, creep_accel: below ``creep_speed`` m/s an intervening safety action does not
+            brake: its normalised accel is at least ``creep_accel``. Since V_S <= l, a car the
+            safety policy has stopped closer than eps to an edge could never get V_S > eps back
+            and would stay until the stuck rule ends the episode (the HJ shield's creep, the same
+            reasoning: ``hjspar.wrappers.shield``). ``creep_speed=0`` turns it off.
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -95,6 +100,8 @@ class SPARConfig:
     fixed_gamma: float = 0.9775
     clipped_double_q: bool = False
     use_target_actor: bool = True
+    creep_speed: float = 2.0
+    creep_accel: float = 0.3
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
@@ -108,6 +115,10 @@ class SPARConfig:
             raise ValueError(f"gamma_schedule: expected 'annealed' or 'fixed', got {self.gamma_schedule!r}")
         if not 0 < self.safety_tau <= 1:
             raise ValueError(f"safety_tau: expected in (0, 1], got {self.safety_tau}")
+        if not (np.isfinite(self.creep_speed) and self.creep_speed >= 0):
+            raise ValueError(f"creep_speed: expected a speed >= 0 m/s, got {self.creep_speed}")
+        if not 0 <= self.creep_accel <= 1:
+            raise ValueError(f"creep_accel: expected a normalised accel in [0, 1], got {self.creep_accel}")
         if not 0 < self.gamma_base < 1 or not 0 <= self.fixed_gamma < 1:
             raise ValueError("gamma_base and fixed_gamma: expected in (0, 1)")
 
@@ -204,8 +215,12 @@ class SPAR:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
             unsafe = float(self.safety_critic(x, u)[0]) < self.config.margin
-        applied = safe.astype(np.float32) if unsafe else np.asarray(action, dtype=np.float32)
-        return applied, bool(unsafe), value
+        if not unsafe:
+            return np.asarray(action, dtype=np.float32), False, value
+        applied = safe.astype(np.float32)
+        if float(obs[-1]) < self.config.creep_speed:  # the observation's last entry is the speed
+            applied[1] = max(float(applied[1]), self.config.creep_accel)
+        return applied, True, value
 
     def act_features(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
         applied, _, _ = self.decide(obs, self.performance.act_features(obs, deterministic))

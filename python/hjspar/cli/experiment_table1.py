@@ -29,6 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"comma-separated, of {', '.join(AGENTS)} (default {','.join(DEFAULT_AGENTS)})",
     )
     p.add_argument("--margin", type=float, default=5.5, help="SafeRandom's and SafeSAC's shield eps (m)")
+    p.add_argument(
+        "--eval-max-steps",
+        type=int,
+        default=50_000,
+        help="step limit of an evaluation lap (default 50,000, the paper's episode limit)",
+    )
     p.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     p.add_argument("--ray-address", help="run each (agent, seed) as a Ray task on this cluster")
 
@@ -46,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
             agents=tuple(a.strip() for a in args.agents.split(",") if a.strip()),
             saferandom_margin=args.margin,
             safesac_margin=args.margin,
+            eval_max_steps=args.eval_max_steps,
+            train_overrides={"eval_max_steps": args.eval_max_steps},
         )
         for name in ("value", "vae", "critic"):
             path = getattr(args, name)

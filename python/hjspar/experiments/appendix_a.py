@@ -545,9 +545,7 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
 
     members = 2 if cfg.double_q else 1
     n_controls = len(system.controls)
-    online = QEnsemble(
-        members, system.feature_dim, cfg.hidden, n_controls, cfg.activation, cfg.layer_norm
-    )
+    online = QEnsemble(members, system.feature_dim, cfg.hidden, n_controls, cfg.activation, cfg.layer_norm)
     target = copy.deepcopy(online).requires_grad_(False)
     evaluated = copy.deepcopy(online).requires_grad_(False) if cfg.average_rate > 0 else online
     optimiser = torch.optim.Adam(
