@@ -7,6 +7,8 @@
 - ``spar``: SPAR, the paper's Algorithm 1 (performance SAC + learned safety actor-critic).
 """
 
+from typing import Any
+
 from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW, Agent
 from hjspar.agents.classical import PurePursuitDriver, speed_profile
 from hjspar.agents.random import RandomAgent, safe_random
@@ -14,6 +16,10 @@ from hjspar.agents.random import RandomAgent, safe_random
 __all__ = [
     "EXPLORATION_HIGH",
     "EXPLORATION_LOW",
+    "SAC",
+    "SACConfig",
+    "SPAR",
+    "SPARConfig",
     "Agent",
     "PurePursuitDriver",
     "RandomAgent",
@@ -21,8 +27,14 @@ __all__ = [
     "speed_profile",
 ]
 
-# Learning agents (issue 6).
-from hjspar.agents.sac import SAC, SACConfig  # noqa: E402
-from hjspar.agents.spar import SPAR, SPARConfig  # noqa: E402
+# The learning agents need torch: imported on first use, so that `import hjspar` (the solver,
+# the env, the shield) does not pay for it.
+_LEARNERS = {"SAC": "sac", "SACConfig": "sac", "SPAR": "spar", "SPARConfig": "spar"}
 
-__all__ += ["SAC", "SACConfig", "SPAR", "SPARConfig"]
+
+def __getattr__(name: str) -> Any:
+    if name in _LEARNERS:
+        import importlib
+
+        return getattr(importlib.import_module(f"hjspar.agents.{_LEARNERS[name]}"), name)
+    raise AttributeError(f"module 'hjspar.agents' has no attribute {name!r}")
