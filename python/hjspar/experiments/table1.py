@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from hjspar._atomic import atomic_write
+from hjspar.metrics import interventions_per_km, violations_per_km
 
 __all__ = [
     "AGENTS",
@@ -236,11 +237,13 @@ def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
 
 
 def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """The safety rates summed over episodes (``hjspar.metrics``' definitions)."""
     distance = sum(_number(r["distance_m"]) for r in rows)
-    km = distance / 1000.0
+    interventions = sum(_number(r["interventions"]) for r in rows)
+    violations = sum(_number(r["violation"]) for r in rows)
     return {
-        "interventions_per_km": sum(_number(r["interventions"]) for r in rows) / km if km > 0 else math.nan,
-        "violations_per_km": sum(_number(r["violation"]) for r in rows) / km if km > 0 else math.nan,
+        "interventions_per_km": interventions_per_km(interventions, distance),
+        "violations_per_km": violations_per_km(violations, distance),
         "distance_m": distance,
     }
 
