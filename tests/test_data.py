@@ -160,3 +160,14 @@ def test_collected_records_are_consistent_and_deterministic(tmp_path: Path, oval
     # The shard files are plain .npy: numpy alone reads them back.
     direct = np.load(tmp_path / "a" / "shard_000001" / "hj_value.npy")
     np.testing.assert_array_equal(direct, a["hj_value"][128:256])
+
+
+def test_the_collect_cli_names_a_missing_value_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hjspar.cli.collect import main as collect_main
+
+    missing = tmp_path / "none.hjv"
+    args = ["--track", "oval", "--value", str(missing), "--steps", "10", "-o", str(tmp_path / "ds")]
+    assert collect_main(args) == 2
+    assert str(missing) in capsys.readouterr().err
