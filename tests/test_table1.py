@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
+import json
 from pathlib import Path
 
 import pytest
 
 from hjspar.cli.experiment import main as experiment_main
-from hjspar.experiments.table1 import METRICS, Table1Config, run_table1
+from hjspar.experiments.table1 import METRICS, Job, Table1Config, _train_config, run_table1
 
 BASELINES = ("random", "saferandom", "classical")
 
@@ -50,6 +52,30 @@ def test_other_settings_do_not_reuse_a_directory(tmp_path: Path, oval_value_file
             Table1Config(value=str(oval_value_file), track="oval", seeds=1, steps=7, agents=("classical",)),
             tmp_path,
         )
+
+
+def test_a_setting_added_later_reads_as_its_default(tmp_path: Path, oval_value_file: Path) -> None:
+    config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
+    run_table1(config, tmp_path)
+    stored = json.loads((tmp_path / "experiment.json").read_text())
+    del stored["spar_margin"]  # a directory made before the setting existed
+    (tmp_path / "experiment.json").write_text(json.dumps(stored))
+    run_table1(config, tmp_path)
+    with pytest.raises(ValueError, match="other settings.*spar_margin"):
+        run_table1(dataclasses.replace(config, spar_margin=5.5), tmp_path)
+
+
+def test_the_spar_margin_reaches_every_spar_variant_only(oval_value_file: Path) -> None:
+    config = Table1Config(
+        value=str(oval_value_file), critic="critic.pt", track="oval", spar_margin=5.5, safesac_margin=4.0
+    )
+    variants = ("spar", "spar_algorithm1", "safesac")
+    spar, algorithm1, safesac = (_train_config(config, Job(a, 0)) for a in variants)
+    assert spar.spar.margin == algorithm1.spar.margin == 5.5
+    assert algorithm1.spar.intervention_test == "performance_action"  # the variant is kept
+    assert safesac.margin == 4.0
+    default = _train_config(dataclasses.replace(config, spar_margin=None), Job("spar", 0))
+    assert default.spar.margin == 3.0
 
 
 def test_the_cli_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -30,6 +30,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--margin", type=float, default=5.5, help="SafeRandom's and SafeSAC's shield eps (m)")
     p.add_argument(
+        "--spar-margin",
+        type=float,
+        help="eps of SPAR's test on its learned safety value (m; default: the release's 3.0)",
+    )
+    p.add_argument(
         "--eval-max-steps",
         type=int,
         default=50_000,
@@ -52,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
             agents=tuple(a.strip() for a in args.agents.split(",") if a.strip()),
             saferandom_margin=args.margin,
             safesac_margin=args.margin,
+            spar_margin=args.spar_margin,
             eval_max_steps=args.eval_max_steps,
             train_overrides={"eval_max_steps": args.eval_max_steps},
         )

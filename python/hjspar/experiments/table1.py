@@ -79,6 +79,8 @@ class Table1Config:
         seeds: seeds 0..seeds-1 per agent (the paper: 5).
         agents: keys of ``AGENTS``.
         saferandom_margin, safesac_margin: the static shield's eps (our Fig. 7 sweep: 5.5 m).
+        spar_margin: eps of every SPAR variant's intervention test on its learned V_S; None keeps
+            the presets' 3.0 m (SPAR's release, tuned for L2R's car, not ours).
         dynamics: the simulator's car.
         train_overrides: further ``TrainConfig`` fields for every learner (tests shrink
             warm-up, evaluation interval, episode limits).
@@ -94,6 +96,7 @@ class Table1Config:
     agents: tuple[str, ...] = DEFAULT_AGENTS
     saferandom_margin: float = 5.5
     safesac_margin: float = 5.5
+    spar_margin: float | None = None
     dynamics: str = "dynamic"
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     eval_max_steps: int = 50_000
@@ -163,7 +166,10 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
         fields["margin"] = cfg.safesac_margin
     preset_name = AGENTS[job.agent][1]
     assert preset_name is not None
-    return preset(preset_name, **fields)
+    config = preset(preset_name, **fields)
+    if config.agent == "spar" and cfg.spar_margin is not None:
+        config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=cfg.spar_margin))
+    return config
 
 
 def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
@@ -296,7 +302,10 @@ def _check_same_config(config: Table1Config, out: Path) -> None:
     path = out / "experiment.json"
     comparable = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
     if path.is_file():
-        stored = json.loads(path.read_text())
+        # a setting added to Table1Config after the directory was made reads as its default
+        defaults = {f.name: f.default for f in dataclasses.fields(Table1Config)}
+        stored = {k: defaults[k] for k in comparable if defaults[k] is not dataclasses.MISSING}
+        stored |= json.loads(path.read_text())
         if stored != comparable:
             changed = sorted(k for k in comparable if stored.get(k) != comparable[k])
             raise ValueError(f"{out}: holds an experiment with other settings ({', '.join(changed)})")
