@@ -116,6 +116,11 @@ class RunInterrupted(RuntimeError):
     """A training run stopped before its last step (Ctrl-C); its checkpoint resumes it."""
 
 
+# Set in a process once Ctrl-C reached one of its runs: the runs a process pool has already
+# queued on that worker then refuse to start instead of training to the end.
+_interrupted = False
+
+
 @dataclasses.dataclass(frozen=True)
 class Job:
     agent: str
@@ -133,17 +138,24 @@ def run_job(config: dict[str, Any], agent: str, seed: int, out: str) -> dict[str
 
     Takes plain data so that worker processes and Ray tasks can call it.
     """
+    global _interrupted
     cfg = Table1Config(**config)
     job = Job(agent, seed)
     rundir = job.directory(Path(out))
     done = rundir / "result.json"
     if done.is_file():
         return json.loads(done.read_text())
+    if _interrupted:
+        raise RunInterrupted(f"{rundir}: not started, the experiment was interrupted")
     rundir.mkdir(parents=True, exist_ok=True)
-    if AGENTS[agent][1] is None:
-        result = _run_baseline(cfg, job, rundir)
-    else:
-        result = _run_learner(cfg, job, rundir)
+    try:
+        if AGENTS[agent][1] is None:
+            result = _run_baseline(cfg, job, rundir)
+        else:
+            result = _run_learner(cfg, job, rundir)
+    except (KeyboardInterrupt, RunInterrupted):
+        _interrupted = True
+        raise
     with atomic_write(done, "w") as f:
         json.dump(result, f, indent=1)
     return result
@@ -266,6 +278,8 @@ def run_table1(
     progress: Callable[[Job, dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``."""
+    global _interrupted
+    _interrupted = False  # a new experiment in this process (the in-process path)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _check_same_config(config, out)
@@ -287,8 +301,14 @@ def run_table1(
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or torch thread pools
         with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
             futures = {pool.submit(run_job, args[0], j.agent, j.seed, args[1]): j for j in jobs}
-            for future in concurrent.futures.as_completed(futures):
-                finished(futures[future], future.result())
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    finished(futures[future], future.result())
+            except BaseException:
+                # Ctrl-C (the running runs checkpoint on their own SIGINT) or a failed run: the
+                # pool must not start the queued runs while it winds down
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
     ordered = [results[j] for j in jobs]
     rows = summarise(config, ordered)
     _write_tables(rows, out)
