@@ -211,9 +211,9 @@ def _solve_hj_reachability(p: Problem, margin: np.ndarray) -> dict[str, Any]:
         CFL_number=CFL,
     )
     # hj_reachability's own step: CFL / max_x sum_i alpha_i(x) / dx_i, the same bound as hjspar's.
-    alpha = hj.utils.multivmap(
-        lambda s: dyn.partial_max_magnitudes(s, 0.0, 0.0, None), np.arange(grid.ndim)
-    )(grid.states)
+    alpha = hj.utils.multivmap(lambda s: dyn.partial_max_magnitudes(s, 0.0, 0.0, None), np.arange(grid.ndim))(
+        grid.states
+    )
     time_step = CFL / float(jnp.max(jnp.sum(alpha / jnp.array(grid.spacings), -1)))
     initial = jnp.asarray(margin)
     rss_before = _peak_rss_mib()
@@ -289,9 +289,7 @@ def launch(solver: str, p: Problem, workdir: Path, threads: int) -> tuple[Solver
     ]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
-        raise RuntimeError(
-            f"{solver} worker for {p.name} failed (exit {proc.returncode}):\n{proc.stderr}"
-        )
+        raise RuntimeError(f"{solver} worker for {p.name} failed (exit {proc.returncode}):\n{proc.stderr}")
     result = json.loads((workdir / f"{solver}_result.json").read_text())
     return SolverRun(**result), np.load(workdir / f"{solver}_values.npy")
 
@@ -354,9 +352,7 @@ def compare(p: Problem, threads: int) -> Comparison:
         for c, ref in zip(theirs.coordinates, node_coordinates(p), strict=True)
     )
     diff = np.abs(our_values.astype(np.float64) - their_values.astype(np.float64))
-    return Comparison(
-        p, ours, theirs, float(diff[interior_mask(p)].max()), float(diff.max()), offset, load
-    )
+    return Comparison(p, ours, theirs, float(diff[interior_mask(p)].max()), float(diff.max()), offset, load)
 
 
 def _run_line(label: str, c: Comparison, r: SolverRun) -> str:
@@ -419,9 +415,7 @@ def write_json(path: Path, machine: dict[str, Any], quick: bool, results: list[C
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smaller grids, for a fast check")
     ap.add_argument(
         "--only",
@@ -471,8 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         run_worker(args.worker, args.problem_json, args.workdir)
         return 0
     chosen = [
-        dataclasses.replace(p, hj_boundary=args.hj_boundary)
-        for p in select(problems(args.quick), args.only)
+        dataclasses.replace(p, hj_boundary=args.hj_boundary) for p in select(problems(args.quick), args.only)
     ]
     machine = machine_description(args.threads)
     load = " ".join(f"{x:.2f}" for x in machine["load_average"])
@@ -489,9 +482,7 @@ def main(argv: list[str] | None = None) -> int:
         results.append(c)
         if args.json:  # after every problem, so an interrupted run keeps what it measured
             write_json(args.json, machine, args.quick, results)
-    print(
-        f"\n{'problem':18s} {'hjspar s':>9s} {'hj s':>9s} {'ratio':>7s} {'max|dV|':>9s} {'tol':>5s}"
-    )
+    print(f"\n{'problem':18s} {'hjspar s':>9s} {'hj s':>9s} {'ratio':>7s} {'max|dV|':>9s} {'tol':>5s}")
     for c in results:
         print(
             f"{c.problem.name:18s} {c.hjspar.solve_s:9.2f} {c.hj.solve_s:9.2f} {c.ratio:6.1f}x "

@@ -29,9 +29,7 @@ from hjspar.agents import PurePursuitDriver
 
 def driven_lap(track: str, max_steps: int) -> tuple[np.ndarray, np.ndarray, str]:
     """Controls (N, 2) and true states (N + 1, 4) [x, y, v, psi] of a dynamic-car lap."""
-    env = gymnasium.make(
-        "hjspar/Racing-v0", track=track, mode="eval", camera_width=16, camera_height=12
-    )
+    env = gymnasium.make("hjspar/Racing-v0", track=track, mode="eval", camera_width=16, camera_height=12)
     driver = PurePursuitDriver(env.unwrapped.track)
     _, info = env.reset(seed=0)
     actions, states = [], [info["state"]]
