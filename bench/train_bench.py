@@ -6,6 +6,9 @@ The warm-up steps fill the buffer untimed; then ``--steps`` steps with updates a
 clock and by this process's CPU time (the machine may be shared: CPU time counts only our work,
 with ``--threads 1`` close to what one quiet core gives). A breakdown times the pieces alone (CPU time).
 Evaluation and checkpoints are pushed out of the timed window (they are not per-step work).
+Each agent runs twice, serial (``overlap_env_step=False``: env step, encode, update one after
+the other on one core) and overlapped (the default: the env step and the encode run in a helper
+thread during the update), so the second core's share is measured side by side.
 The VAE is randomly initialised: its cost does not depend on its weights. SPAR runs cold
 (``spar_cold``): the warm start changes weights, not cost.
 
@@ -39,7 +42,7 @@ def timed(fn, repeats: int) -> float:
     return (time.process_time() - start) / repeats * 1e3
 
 
-def bench_agent(name: str, args: argparse.Namespace) -> dict[str, float]:
+def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str, float]:
     total = args.warmup + args.steps
     config = preset(
         name,
@@ -51,6 +54,7 @@ def bench_agent(name: str, args: argparse.Namespace) -> dict[str, float]:
         log_interval=10**9,
         device=args.device,
         torch_threads=args.threads,
+        overlap_env_step=overlap,
     )
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(config, Path(tmp) / "run", progress=False)
@@ -101,14 +105,16 @@ def main() -> None:
         f"{TARGET_STEPS_PER_S:.0f} steps/s"
     )
     for name in args.agents:
-        r = bench_agent(name, args)
-        results[name] = r
-        wall, cpu = r["steps_per_s_wall"], r["steps_per_s_cpu"]
-        print(
-            f"{name:>10}: {wall:6.1f} steps/s wall ({wall / TARGET_STEPS_PER_S:.2f}x target), "
-            f"{cpu:6.1f} steps/s of process CPU ({cpu / TARGET_STEPS_PER_S:.2f}x) | encode "
-            f"{r['encode_ms']:.2f} ms, update {r['update_ms']:.2f} ms, env step {r['env_step_ms']:.2f} ms"
-        )
+        for overlap in (False, True):
+            r = bench_agent(name, args, overlap)
+            results[f"{name}{'' if overlap else '_serial'}"] = r
+            wall, cpu = r["steps_per_s_wall"], r["steps_per_s_cpu"]
+            mode = "overlapped" if overlap else "serial"
+            print(
+                f"{name:>10} {mode:>10}: {wall:6.1f} steps/s wall ({wall / TARGET_STEPS_PER_S:.2f}x target), "
+                f"{cpu:6.1f} steps per process-CPU-second | encode {r['encode_ms']:.2f} ms, "
+                f"update {r['update_ms']:.2f} ms, env step {r['env_step_ms']:.2f} ms"
+            )
     if args.out is not None:
         with atomic_write(args.out, "w") as f:
             json.dump(results, f, indent=2)

@@ -14,6 +14,7 @@ from hjspar.nn import (
     VAE,
     DeterministicActor,
     FeatureExtractor,
+    QEnsemble,
     QNetwork,
     SquashedGaussianActor,
     vae_loss,
@@ -119,3 +120,28 @@ def test_device_selection() -> None:
     assert select_device("auto").type == ("cuda" if torch.cuda.is_available() else "cpu")
     with pytest.raises(ValueError, match="device"):
         select_device("not-a-device")
+
+
+def test_a_q_ensemble_member_is_a_table2_q_network() -> None:
+    """Each member of the batched critics computes exactly what a QNetwork with its weights does,
+    and converts to and from the QNetwork state dict (the pretrained critic's format)."""
+    torch.manual_seed(0)
+    twins = [QNetwork(), QNetwork()]
+    ensemble = QEnsemble(2)
+    for i, q in enumerate(twins):
+        ensemble.load_member(i, q.state_dict())
+    obs, action = torch.randn(7, OBSERVATION_DIM), torch.rand(7, 2) * 2 - 1
+    values = ensemble(obs, action)
+    assert values.shape == (2, 7)
+    for i, q in enumerate(twins):
+        torch.testing.assert_close(values[i], q(obs, action), rtol=1e-6, atol=1e-6)
+        copy = QNetwork()
+        copy.load_state_dict(ensemble.member_state_dict(i))
+        torch.testing.assert_close(copy(obs, action), q(obs, action), rtol=0, atol=0)
+    own_actions = torch.stack([action, -action])  # (members, N, 2): one action batch per member
+    torch.testing.assert_close(ensemble(obs, own_actions)[1], twins[1](obs, -action), rtol=1e-6, atol=1e-6)
+    assert sum(p.numel() for p in ensemble.parameters()) == 2 * sum(p.numel() for p in twins[0].parameters())
+    with pytest.raises(ValueError, match="QNetwork state dict"):
+        ensemble.load_member(0, {"weight": torch.zeros(1)})
+    with pytest.raises(ValueError, match="observation"):
+        ensemble(torch.randn(3, 7, OBSERVATION_DIM), action)

@@ -59,7 +59,7 @@ def test_critic_learns_terminal_reward_and_alpha_tunes() -> None:
     other = SAC(SACConfig(autotune_alpha=True))
     other.load_state_dict(state)
     obs = torch.randn(4, OBSERVATION_DIM)
-    torch.testing.assert_close(other.q1(obs, torch.zeros(4, 2)), sac.q1(obs, torch.zeros(4, 2)))
+    torch.testing.assert_close(other.critic(obs, torch.zeros(4, 2)), sac.critic(obs, torch.zeros(4, 2)))
     assert other.alpha == pytest.approx(sac.alpha)
 
 

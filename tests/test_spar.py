@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
 
 from hjspar.agents import SPAR, SPARConfig
+from hjspar.agents.sac import optimizer_step
 from hjspar.agents.spar import safety_bellman_target, safety_gamma
 from hjspar.nn import OBSERVATION_DIM
 from hjspar.training.config import SAFESAC_PENALTY, SPAR_PENALTY
@@ -58,23 +61,35 @@ def test_gamma_schedule_as_released() -> None:
 
 
 def test_safety_policy_gradient_reaches_only_the_safety_actor() -> None:
+    """SPAR steps both actors in one backward pass: it must equal two separate steps (the SAC
+    actor's, then the safety actor's alone), and leave every critic as it was."""
     torch.manual_seed(0)
     spar = SPAR()
+    separate = copy.deepcopy(spar)
     batch = _batch()
-    snapshot = {
-        "critic": [p.clone() for p in spar.safety_critic.parameters()],
-        "performance": [p.clone() for p in spar.performance.actor.parameters()],
-        "actor": [p.clone() for p in spar.safety_actor.parameters()],
-    }
-    spar.update_safety_actor(batch)
-    for before, p in zip(snapshot["critic"], spar.safety_critic.parameters(), strict=True):
-        torch.testing.assert_close(p, before, rtol=0, atol=0)
-        assert p.grad is None and p.requires_grad
-    for before, p in zip(snapshot["performance"], spar.performance.actor.parameters(), strict=True):
-        torch.testing.assert_close(p, before, rtol=0, atol=0)
-    assert any(
-        not torch.equal(b, p) for b, p in zip(snapshot["actor"], spar.safety_actor.parameters(), strict=True)
+    critics = [p.clone() for q in (spar.safety_critic, spar.performance.critic) for p in q.parameters()]
+    before = [p.clone() for p in spar.safety_actor.parameters()]
+    torch.manual_seed(1)  # the same policy noise in both
+    spar.update_actors(batch)
+
+    torch.manual_seed(1)
+    sac_loss, _ = separate.performance.actor_loss(batch)
+    optimizer_step(
+        [separate.performance.actor_optimizer], sac_loss, list(separate.performance.actor.parameters())
     )
+    safety_loss = separate.safety_actor_loss(batch)
+    optimizer_step([separate.safety_actor_optimizer], safety_loss, list(separate.safety_actor.parameters()))
+    for fused, alone in (
+        (spar.performance.actor, separate.performance.actor),
+        (spar.safety_actor, separate.safety_actor),
+    ):
+        for p, q in zip(fused.parameters(), alone.parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
+    after = [p for q in (spar.safety_critic, spar.performance.critic) for p in q.parameters()]
+    for b, p in zip(critics, after, strict=True):
+        torch.testing.assert_close(p, b, rtol=0, atol=0)
+        assert p.grad is None and p.requires_grad
+    assert any(not torch.equal(b, p) for b, p in zip(before, spar.safety_actor.parameters(), strict=True))
 
 
 def test_safety_critic_step_moves_towards_the_target() -> None:
@@ -82,15 +97,15 @@ def test_safety_critic_step_moves_towards_the_target() -> None:
     spar = SPAR()
     batch = _batch()
     target = spar.safety_target(batch, 0.85)
-    before = torch.mean((spar.safety_critic(batch.obs, batch.action) - target) ** 2).item()
+    before = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
     for _ in range(30):
-        spar.update_safety_critic(batch, 0.85)
-    after = torch.mean((spar.safety_critic(batch.obs, batch.action) - target) ** 2).item()
+        loss, _ = spar.safety_critic_loss(batch, 0.85)
+        optimizer_step([spar.safety_critic_optimizer], loss)
+    after = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
     assert after < before
     twin = SPAR(SPARConfig(clipped_double_q=True))
-    assert len(twin.safety_critics) == 2 and twin.update_safety(batch, 0)["safety_gamma"] == pytest.approx(
-        0.85
-    )
+    assert twin.safety_critic.members == 2
+    assert twin.update_safety(batch, 0)["safety_gamma"] == pytest.approx(0.85)
 
 
 def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None:
@@ -98,7 +113,7 @@ def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None
     with torch.no_grad():
         for p in spar.safety_critic.parameters():
             p.zero_()
-        spar.safety_critic.regressor[-1].bias.fill_(value)
+        spar.safety_critic.regressor_layers[-1].bias.fill_(value)
 
 
 def test_intervention_tests() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -95,11 +96,14 @@ def oval_value_path(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Pat
     return oval_value.save(tmp_path_factory.mktemp("value") / "oval.hjv")
 
 
-@pytest.mark.parametrize("agent", ["sac", "safesac", "spar"])
+@pytest.mark.parametrize(
+    ("agent", "overlap"), [("sac", True), ("safesac", True), ("spar", True), ("spar", False)]
+)
 def test_agent_trains_and_resumes_exactly(
-    agent: str, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
+    agent: str, overlap: bool, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
 ) -> None:
-    config = _config(agent, oval_value_path, pretrained)
+    """Also with the env step in the helper thread (``overlap_env_step``, the default) and without."""
+    config = dataclasses.replace(_config(agent, oval_value_path, pretrained), overlap_env_step=overlap)
     rundir = tmp_path / "run"
     trainer = Trainer(config, rundir, progress=False)
     assert trainer.run(until=CHECKPOINT_AT) == "stopped"

@@ -1,8 +1,9 @@
 """Soft actor-critic (Haarnoja et al. 2018) on the frozen-VAE features, as SPAR's release ran it.
 
-One object holds the squashed-Gaussian actor, twin Q critics and their Polyak-averaged targets;
-``update`` is one gradient step of both on a replay minibatch. The hyperparameters live in
-``SACConfig`` (SPAR's released values by default, shared/L2R_TASK.md).
+One object holds the squashed-Gaussian actor, twin Q critics (one two-member ``QEnsemble``) and
+their Polyak-averaged targets; ``update`` is one gradient step of both on a replay minibatch,
+built from ``critic_loss`` and ``actor_loss`` (SPAR steps its safety pair alongside them). The
+hyperparameters live in ``SACConfig`` (SPAR's released values by default, shared/L2R_TASK.md).
 
 ``act(observation, info, deterministic)`` follows hjspar's agent protocol (the env's observation
 dict in, a normalised [steer, accel] out); the trainer calls ``act_features`` on the vectors it
@@ -19,10 +20,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from hjspar.nn.features import FeatureExtractor
-from hjspar.nn.networks import ACTION_DIM, QNetwork, SquashedGaussianActor
+from hjspar.nn.networks import ACTION_DIM, QEnsemble, SquashedGaussianActor
 
 if TYPE_CHECKING:
     from hjspar.training.replay import Batch
@@ -30,7 +30,15 @@ if TYPE_CHECKING:
 # SPAR/SafeSAC clip the learner's normalised accel to [-0.125, 1]: gentle braking at most.
 LEARNER_ACCEL_MIN = -0.125
 
-__all__ = ["LEARNER_ACCEL_MIN", "SAC", "SACConfig", "clip_learner_action", "make_adam", "polyak_update"]
+__all__ = [
+    "LEARNER_ACCEL_MIN",
+    "SAC",
+    "SACConfig",
+    "clip_learner_action",
+    "make_adam",
+    "optimizer_step",
+    "polyak_update",
+]
 
 
 @dataclasses.dataclass
@@ -93,6 +101,19 @@ def make_adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr)
 
 
+def optimizer_step(
+    optimizers: Iterable[torch.optim.Optimizer], loss: torch.Tensor, inputs: list[torch.Tensor] | None = None
+) -> None:
+    """One backward pass of ``loss`` and a step of each optimizer. With ``inputs`` the gradient
+    reaches only those tensors (an actor's loss through a critic leaves the critic alone)."""
+    optimizers = list(optimizers)
+    for optimizer in optimizers:
+        optimizer.zero_grad(set_to_none=True)
+    loss.backward(inputs=inputs)
+    for optimizer in optimizers:
+        optimizer.step()
+
+
 def frozen_copy(module: nn.Module) -> nn.Module:
     target = copy.deepcopy(module)
     for p in target.parameters():
@@ -114,10 +135,10 @@ class SAC:
         self.device = torch.device(device)
         cfg = self.config
         self.actor = SquashedGaussianActor().to(self.device)
-        self.q1, self.q2 = QNetwork().to(self.device), QNetwork().to(self.device)
-        self.q1_target, self.q2_target = frozen_copy(self.q1), frozen_copy(self.q2)
+        self.critic = QEnsemble(2).to(self.device)  # the twin critics Q1, Q2
+        self.critic_target = frozen_copy(self.critic)
         self.actor_optimizer = make_adam(self.actor.parameters(), cfg.lr)
-        self.q_optimizer = make_adam([*self.q1.parameters(), *self.q2.parameters()], cfg.lr)
+        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr)
         self.log_alpha = torch.tensor(float(np.log(cfg.alpha)), device=self.device, requires_grad=True)
         self.alpha_optimizer = make_adam([self.log_alpha], cfg.lr)
         self.target_entropy = cfg.target_entropy if cfg.target_entropy is not None else -float(ACTION_DIM)
@@ -149,66 +170,63 @@ class SAC:
 
     # --- learning -------------------------------------------------------------------------------
 
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One critic step, one actor step (and alpha step), then the target update."""
-        cfg = self.config
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Both critics' squared soft Bellman error, summed (clipped double-Q target)."""
         alpha = self.log_alpha.exp().detach()
-
         with torch.no_grad():
             next_action, next_log_prob = self.actor(batch.next_obs)
-            next_q = torch.min(
-                self.q1_target(batch.next_obs, next_action), self.q2_target(batch.next_obs, next_action)
-            )
-            target = batch.reward + cfg.gamma * (1.0 - batch.done) * (next_q - alpha * next_log_prob)
-        q1, q2 = self.q1(batch.obs, batch.action), self.q2(batch.obs, batch.action)
-        q1_loss, q2_loss = F.mse_loss(q1, target), F.mse_loss(q2, target)
-        self.q_optimizer.zero_grad(set_to_none=True)
-        (q1_loss + q2_loss).backward()
-        self.q_optimizer.step()
+            next_q = self.critic_target(batch.next_obs, next_action).min(0).values
+            target = batch.reward + self.config.gamma * (1.0 - batch.done) * (next_q - alpha * next_log_prob)
+        q = self.critic(batch.obs, batch.action)
+        member_losses = ((q - target) ** 2).mean(1)
+        logs = {"qf1_loss": member_losses[0], "qf2_loss": member_losses[1], "qf1_values": q[0].mean()}
+        return member_losses.sum(), logs
 
-        for p in (*self.q1.parameters(), *self.q2.parameters()):
-            p.requires_grad_(False)  # the actor's gradient must not reach the critics
+    def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the policy loss alpha log pi - min Q, the log-probabilities); step it with
+        ``inputs=actor parameters`` so the critics' gradients stay untouched."""
+        alpha = self.log_alpha.exp().detach()
         action, log_prob = self.actor(batch.obs)
-        q_pi = torch.min(self.q1(batch.obs, action), self.q2(batch.obs, action))
-        actor_loss = (alpha * log_prob - q_pi).mean()
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.actor_optimizer.step()
-        for p in (*self.q1.parameters(), *self.q2.parameters()):
-            p.requires_grad_(True)
+        assert log_prob is not None
+        q_pi = self.critic(batch.obs, action).min(0).values
+        return (alpha * log_prob - q_pi).mean(), log_prob
 
-        losses = {
-            "qf1_loss": q1_loss.item(),
-            "qf2_loss": q2_loss.item(),
-            "qf1_values": q1.detach().mean().item(),
-            "actor_loss": actor_loss.item(),
-            "entropy": -log_prob.detach().mean().item(),
-        }
-        if cfg.autotune_alpha:
-            alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
-            self.alpha_optimizer.zero_grad(set_to_none=True)
-            alpha_loss.backward()
-            self.alpha_optimizer.step()
-            losses["alpha_loss"] = alpha_loss.item()
-        losses["alpha"] = self.alpha
+    def update_alpha(self, log_prob: torch.Tensor) -> dict[str, float]:
+        if not self.config.autotune_alpha:
+            return {"alpha": self.alpha}
+        alpha_loss = -(self.log_alpha * (log_prob.detach() + self.target_entropy)).mean()
+        optimizer_step([self.alpha_optimizer], alpha_loss)
+        return {"alpha_loss": alpha_loss.item(), "alpha": self.alpha}
 
-        polyak_update(self.q1, self.q1_target, cfg.tau)
-        polyak_update(self.q2, self.q2_target, cfg.tau)
+    def update_targets(self) -> None:
+        polyak_update(self.critic, self.critic_target, self.config.tau)
+
+    def update(self, batch: Batch) -> dict[str, float]:
+        """One critic step, one actor step (and alpha step), then the target update."""
+        critic_loss, logs = self.critic_loss(batch)
+        optimizer_step([self.critic_optimizer], critic_loss)
+        actor_loss, log_prob = self.actor_loss(batch)
+        optimizer_step([self.actor_optimizer], actor_loss, inputs=list(self.actor.parameters()))
+        losses = {k: v.item() for k, v in logs.items()}
+        losses["actor_loss"] = actor_loss.item()
+        losses["entropy"] = -log_prob.detach().mean().item()
+        losses.update(self.update_alpha(log_prob))
+        self.update_targets()
         return losses
 
     # --- checkpoints ----------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        modules = ("actor", "q1", "q2", "q1_target", "q2_target")
-        optimizers = ("actor_optimizer", "q_optimizer", "alpha_optimizer")
+        modules = ("actor", "critic", "critic_target")
+        optimizers = ("actor_optimizer", "critic_optimizer", "alpha_optimizer")
         state = {name: getattr(self, name).state_dict() for name in (*modules, *optimizers)}
         state["log_alpha"] = self.log_alpha.detach().cpu()
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        for name in ("actor", "q1", "q2", "q1_target", "q2_target"):
+        for name in ("actor", "critic", "critic_target"):
             getattr(self, name).load_state_dict(state[name])
-        for name in ("actor_optimizer", "q_optimizer", "alpha_optimizer"):
+        for name in ("actor_optimizer", "critic_optimizer", "alpha_optimizer"):
             getattr(self, name).load_state_dict(state[name])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"].to(self.device))

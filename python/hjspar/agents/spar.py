@@ -27,12 +27,11 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import torch
-from torch.nn import functional as F
 
 from hjspar._atomic import atomic_write
-from hjspar.agents.sac import SAC, SACConfig, frozen_copy, make_adam, polyak_update
+from hjspar.agents.sac import SAC, SACConfig, frozen_copy, make_adam, optimizer_step, polyak_update
 from hjspar.nn.features import FeatureExtractor
-from hjspar.nn.networks import DeterministicActor, QNetwork
+from hjspar.nn.networks import DeterministicActor, QEnsemble, QNetwork
 
 if TYPE_CHECKING:
     from hjspar.training.replay import Batch
@@ -166,25 +165,24 @@ class SPAR:
         self.total_steps = total_steps
         self.performance = SAC(self.config.sac, features, self.device)
         self.safety_actor = DeterministicActor().to(self.device)
-        self.safety_critics = [
-            QNetwork().to(self.device) for _ in range(2 if self.config.clipped_double_q else 1)
-        ]
+        # Q_S, or twin Q_S with clipped double-Q (member 0 acts and trains the actor, as in TD3)
+        self.safety_critic = QEnsemble(2 if self.config.clipped_double_q else 1).to(self.device)
         self.safety_actor_target = frozen_copy(self.safety_actor)
-        self.safety_critic_targets = [frozen_copy(q) for q in self.safety_critics]
+        self.safety_critic_target = frozen_copy(self.safety_critic)
         lr = self.config.safety_lr
         self.safety_actor_optimizer = make_adam(self.safety_actor.parameters(), lr)
-        self.safety_critic_optimizer = make_adam([p for q in self.safety_critics for p in q.parameters()], lr)
+        self.safety_critic_optimizer = make_adam(self.safety_critic.parameters(), lr)
 
-    @property
-    def safety_critic(self) -> QNetwork:
-        return self.safety_critics[0]
+    def safety_q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q_S(x, u), (N,): the (first) safety critic."""
+        return self.safety_critic(obs, action)[0]
 
     def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
         """Warm start: the pretrained critic (and safety actor, if saved) into online and target."""
         payload = load_safety_critic(path)
-        for q, target in zip(self.safety_critics, self.safety_critic_targets, strict=True):
-            q.load_state_dict(payload["critic"])
-            target.load_state_dict(payload["critic"])
+        for member in range(self.safety_critic.members):
+            self.safety_critic.load_member(member, payload["critic"])
+            self.safety_critic_target.load_member(member, payload["critic"])
         if payload["actor"] is not None:
             self.safety_actor.load_state_dict(payload["actor"])
             self.safety_actor_target.load_state_dict(payload["actor"])
@@ -203,7 +201,7 @@ class SPAR:
         """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector: the learned V_S and safe action."""
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
         safe = self.safety_actor(x)
-        return float(self.safety_critic(x, safe)[0]), safe[0].cpu().numpy()
+        return float(self.safety_q(x, safe)[0]), safe[0].cpu().numpy()
 
     @torch.no_grad()
     def decide(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, bool, float]:
@@ -214,7 +212,7 @@ class SPAR:
         else:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
-            unsafe = float(self.safety_critic(x, u)[0]) < self.config.margin
+            unsafe = float(self.safety_q(x, u)[0]) < self.config.margin
         if not unsafe:
             return np.asarray(action, dtype=np.float32), False, value
         applied = safe.astype(np.float32)
@@ -239,54 +237,80 @@ class SPAR:
     def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
         with torch.no_grad():
             actor = self.safety_actor_target if self.config.use_target_actor else self.safety_actor
-            next_action = actor(batch.next_obs)
-            next_values = [q(batch.next_obs, next_action) for q in self.safety_critic_targets]
-            next_value = torch.stack(next_values).min(0).values
+            next_value = self.safety_critic_target(batch.next_obs, actor(batch.next_obs)).min(0).values
             return safety_bellman_target(batch.l, next_value, batch.done, gamma)
+
+    def safety_critic_loss(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Squared error of Q_S (each member, summed) against the safety Bellman target."""
+        target = self.safety_target(batch, gamma)
+        values = self.safety_critic(batch.obs, batch.action)
+        loss = ((values - target) ** 2).mean(1).sum()
+        logs = {
+            "safety_critic_loss": loss,
+            "safety_q_values": values[0].mean(),
+            "safety_target": target.mean(),
+        }
+        return loss, logs
+
+    def safety_actor_loss(self, batch: Batch) -> torch.Tensor:
+        """Deterministic policy gradient: pi_S ascends Q_S(x, pi_S(x)); step it with
+        ``inputs=safety actor parameters`` so the critic stays as it is."""
+        return -self.safety_q(batch.obs, self.safety_actor(batch.obs)).mean()
+
+    def update_safety_targets(self) -> None:
+        polyak_update(self.safety_critic, self.safety_critic_target, self.config.safety_tau)
+        polyak_update(self.safety_actor, self.safety_actor_target, self.config.safety_tau)
 
     def update_safety(self, batch: Batch, step: int) -> dict[str, float]:
         """One step of the safety critic, one of the safety actor, then their targets."""
         gamma = self.gamma(step)
-        losses = self.update_safety_critic(batch, gamma)
-        losses["safety_actor_loss"] = self.update_safety_actor(batch)
-        tau = self.config.safety_tau
-        for q, target_q in zip(self.safety_critics, self.safety_critic_targets, strict=True):
-            polyak_update(q, target_q, tau)
-        polyak_update(self.safety_actor, self.safety_actor_target, tau)
-        losses["safety_gamma"] = gamma
-        return losses
-
-    def update_safety_critic(self, batch: Batch, gamma: float) -> dict[str, float]:
-        """Regression of Q_S(x, u) onto the safety Bellman target (each critic, if twin)."""
-        target = self.safety_target(batch, gamma)
-        values = [q(batch.obs, batch.action) for q in self.safety_critics]
-        critic_loss = sum(F.mse_loss(v, target) for v in values)
-        self.safety_critic_optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self.safety_critic_optimizer.step()
+        critic_loss, logs = self.safety_critic_loss(batch, gamma)
+        optimizer_step([self.safety_critic_optimizer], critic_loss)
+        actor_loss = self.safety_actor_loss(batch)
+        optimizer_step([self.safety_actor_optimizer], actor_loss, inputs=list(self.safety_actor.parameters()))
+        self.update_safety_targets()
         return {
-            "safety_critic_loss": critic_loss.item(),
-            "safety_q_values": values[0].detach().mean().item(),
-            "safety_target": target.mean().item(),
+            **{k: v.item() for k, v in logs.items()},
+            "safety_actor_loss": actor_loss.item(),
+            "safety_gamma": gamma,
         }
 
-    def update_safety_actor(self, batch: Batch) -> float:
-        """Deterministic policy gradient: pi_S ascends Q_S(x, pi_S(x)); the critic stays as it is."""
-        critic_params = [p for q in self.safety_critics for p in q.parameters()]
-        for p in critic_params:
-            p.requires_grad_(False)  # the policy gradient flows into the safety actor only
-        actor_loss = -self.safety_critic(batch.obs, self.safety_actor(batch.obs)).mean()
-        self.safety_actor_optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
-        self.safety_actor_optimizer.step()
-        for p in critic_params:
-            p.requires_grad_(True)
-        return actor_loss.item()
+    def update_critics(self, batch: Batch, gamma: float) -> dict[str, torch.Tensor]:
+        """The performance twin critics and Q_S, one step each in one backward pass."""
+        sac = self.performance
+        sac_loss, logs = sac.critic_loss(batch)
+        safety_loss, safety_logs = self.safety_critic_loss(batch, gamma)
+        optimizer_step([sac.critic_optimizer, self.safety_critic_optimizer], sac_loss + safety_loss)
+        return logs | safety_logs
+
+    def update_actors(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """Both actors, each through its own (just updated) critic, one step each in one backward
+        pass restricted to the actors' parameters."""
+        sac = self.performance
+        sac_loss, log_prob = sac.actor_loss(batch)
+        safety_loss = self.safety_actor_loss(batch)
+        optimizer_step(
+            [sac.actor_optimizer, self.safety_actor_optimizer],
+            sac_loss + safety_loss,
+            inputs=[*sac.actor.parameters(), *self.safety_actor.parameters()],
+        )
+        return {"actor_loss": sac_loss, "safety_actor_loss": safety_loss, "log_prob": log_prob}
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:
-        """Algorithm 1's inner loop on one minibatch: performance SAC, then the safety pair."""
-        losses = self.performance.update(batch)
-        losses.update(self.update_safety(batch, step))
+        """Algorithm 1's inner loop on one minibatch: the performance SAC and the safety pair.
+
+        The pairs share no parameters, so each phase (critics, then actors) is one backward pass
+        over both: the gradients of two passes with half the autograd and optimizer overhead."""
+        gamma = self.gamma(step)
+        logs = self.update_critics(batch, gamma)
+        actor_logs = self.update_actors(batch)
+        log_prob = actor_logs.pop("log_prob")
+        losses = {k: v.item() for k, v in (logs | actor_logs).items()}
+        losses["entropy"] = -log_prob.detach().mean().item()
+        losses["safety_gamma"] = gamma
+        losses.update(self.performance.update_alpha(log_prob))
+        self.performance.update_targets()
+        self.update_safety_targets()
         return losses
 
     # --- checkpoints ----------------------------------------------------------------------------
@@ -294,21 +318,19 @@ class SPAR:
     def state_dict(self) -> dict[str, Any]:
         return {
             "performance": self.performance.state_dict(),
-            "safety_actor": self.safety_actor.state_dict(),
-            "safety_actor_target": self.safety_actor_target.state_dict(),
-            "safety_critics": [q.state_dict() for q in self.safety_critics],
-            "safety_critic_targets": [q.state_dict() for q in self.safety_critic_targets],
-            "safety_actor_optimizer": self.safety_actor_optimizer.state_dict(),
-            "safety_critic_optimizer": self.safety_critic_optimizer.state_dict(),
+            **{name: getattr(self, name).state_dict() for name in self._STATE},
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.performance.load_state_dict(state["performance"])
-        self.safety_actor.load_state_dict(state["safety_actor"])
-        self.safety_actor_target.load_state_dict(state["safety_actor_target"])
-        for q, s in zip(self.safety_critics, state["safety_critics"], strict=True):
-            q.load_state_dict(s)
-        for q, s in zip(self.safety_critic_targets, state["safety_critic_targets"], strict=True):
-            q.load_state_dict(s)
-        self.safety_actor_optimizer.load_state_dict(state["safety_actor_optimizer"])
-        self.safety_critic_optimizer.load_state_dict(state["safety_critic_optimizer"])
+        for name in self._STATE:
+            getattr(self, name).load_state_dict(state[name])
+
+    _STATE = (
+        "safety_actor",
+        "safety_actor_target",
+        "safety_critic",
+        "safety_critic_target",
+        "safety_actor_optimizer",
+        "safety_critic_optimizer",
+    )

@@ -41,6 +41,7 @@ __all__ = [
     "OBSERVATION_DIM",
     "SPEED_SCALE",
     "DeterministicActor",
+    "QEnsemble",
     "QNetwork",
     "SpeedEncoder",
     "SquashedGaussianActor",
@@ -136,3 +137,99 @@ class QNetwork(nn.Module):
             raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
         x = torch.cat([self.speed_encoder(observation), action], dim=1)
         return self.regressor(x).squeeze(1)
+
+
+class BatchedLinear(nn.Module):
+    """``members`` independent linear layers applied in one batched product, (n, N, in) -> (n, N, out).
+
+    Weights are (n, out, in) and biases (n, 1, out), member i laid out as ``nn.Linear``'s and
+    initialised the same way (uniform in +-1/sqrt(in))."""
+
+    def __init__(self, members: int, in_features: int, out_features: int) -> None:
+        super().__init__()
+        bound = 1.0 / math.sqrt(in_features)
+        self.weight = nn.Parameter(torch.empty(members, out_features, in_features).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, 1, out_features).uniform_(-bound, bound))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight.transpose(1, 2))
+
+
+class QEnsemble(nn.Module):
+    """``members`` independent Table-2 Q functions (:class:`QNetwork`) evaluated in one pass.
+
+    Twin critics cost one chain of batched matrix products instead of two chains of small ones:
+    on batch-256 minibatches on a CPU, eager PyTorch's cost is per operator, so this nearly halves
+    a critic's forward and backward. Member i converts to and from a ``QNetwork`` state dict
+    (the pretrained critic's file format), exactly.
+    """
+
+    def __init__(self, members: int = 2) -> None:
+        super().__init__()
+        if members < 1:
+            raise ValueError(f"members: expected >= 1, got {members}")
+        self.members = members
+        speed_sizes = (1, SPEED_DIM, SPEED_DIM)
+        regressor_sizes = (FEATURE_DIM + ACTION_DIM, *REGRESSOR_HIDDEN, 1)
+        self.speed_layers = nn.ModuleList(
+            BatchedLinear(members, a, b) for a, b in zip(speed_sizes[:-1], speed_sizes[1:], strict=True)
+        )
+        self.regressor_layers = nn.ModuleList(
+            BatchedLinear(members, a, b)
+            for a, b in zip(regressor_sizes[:-1], regressor_sizes[1:], strict=True)
+        )
+
+    @staticmethod
+    def _chain(layers: nn.ModuleList, x: torch.Tensor) -> torch.Tensor:
+        for i, layer in enumerate(layers):
+            x = layer(x)
+            if i < len(layers) - 1:
+                x = torch.relu(x)
+        return x
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """(members, N) values; ``observation`` (N, 33) and ``action`` (N, 2) are shared by every
+        member, or (members, N, ...) give each member its own."""
+        n = self.members
+        if observation.ndim == 2:
+            observation = observation.expand(n, *observation.shape)
+        if action.ndim == 2:
+            action = action.expand(n, *action.shape)
+        if observation.shape[0] != n or observation.shape[-1] != OBSERVATION_DIM:
+            raise ValueError(
+                f"observation: expected shape (N, {OBSERVATION_DIM}) or ({n}, N, {OBSERVATION_DIM}), "
+                f"got {tuple(observation.shape)}"
+            )
+        if action.shape[0] != n or action.shape[-1] != ACTION_DIM:
+            raise ValueError(
+                f"action: expected shape (N, {ACTION_DIM}) or ({n}, N, {ACTION_DIM}), "
+                f"got {tuple(action.shape)}"
+            )
+        latent, speed = observation[..., :LATENT_DIM], observation[..., LATENT_DIM:]
+        encoded_speed = self._chain(self.speed_layers, speed / SPEED_SCALE)
+        x = torch.cat([latent, encoded_speed, action], dim=-1)
+        return self._chain(self.regressor_layers, x).squeeze(-1)
+
+    def _pairs(self) -> list[tuple[BatchedLinear, str]]:
+        """(batched layer, the QNetwork state-dict prefix of the same layer)."""
+        speed = [(layer, f"speed_encoder.net.{2 * i}") for i, layer in enumerate(self.speed_layers)]
+        regressor = [(layer, f"regressor.{2 * i}") for i, layer in enumerate(self.regressor_layers)]
+        return speed + regressor
+
+    @torch.no_grad()
+    def load_member(self, member: int, state: dict[str, torch.Tensor]) -> None:
+        """Member ``member`` <- a ``QNetwork`` state dict (e.g. the pretrained safety critic)."""
+        expected = {f"{prefix}.{name}" for _, prefix in self._pairs() for name in ("weight", "bias")}
+        if set(state) != expected:
+            raise ValueError(f"not a QNetwork state dict: keys {sorted(set(state) ^ expected)} differ")
+        for layer, prefix in self._pairs():
+            layer.weight[member].copy_(state[f"{prefix}.weight"])
+            layer.bias[member, 0].copy_(state[f"{prefix}.bias"])
+
+    def member_state_dict(self, member: int) -> dict[str, torch.Tensor]:
+        """Member ``member`` as a ``QNetwork`` state dict."""
+        state = {}
+        for layer, prefix in self._pairs():
+            state[f"{prefix}.weight"] = layer.weight[member].detach().clone()
+            state[f"{prefix}.bias"] = layer.bias[member, 0].detach().clone()
+        return state

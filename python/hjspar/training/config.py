@@ -72,6 +72,10 @@ class TrainConfig:
         log_interval: env steps between TensorBoard / console summaries.
         device: ``"auto"`` (CUDA if present), ``"cpu"``, ``"cuda"``, ...
         torch_threads: intra-op threads on the CPU (1 is fastest for these small networks).
+        overlap_env_step: step the simulator and encode its frame in a helper thread while the
+            update runs, so a second core hides their cost. The update's minibatch is then drawn
+            before the step's own transition is stored (a one-transition lag; SAC's updates are
+            otherwise unchanged, and runs stay deterministic and resumable).
     """
 
     agent: AgentName = "spar"
@@ -96,6 +100,7 @@ class TrainConfig:
     log_interval: int = 1_000
     device: str = "auto"
     torch_threads: int = 1
+    overlap_env_step: bool = True
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
     spar: SPARConfig = dataclasses.field(default_factory=SPARConfig)
 

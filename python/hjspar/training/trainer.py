@@ -15,6 +15,7 @@ state and actions; resuming replays them (the simulator is deterministic) and co
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import dataclasses
 import json
@@ -40,10 +41,10 @@ from hjspar.nn.networks import ACTION_DIM, OBSERVATION_DIM
 from hjspar.nn.vae import VAE
 from hjspar.training.config import TrainConfig
 from hjspar.training.logger import Progress, ScalarWriter, write_csv
-from hjspar.training.replay import ReplayBuffer
+from hjspar.training.replay import Batch, ReplayBuffer
 
 CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: the critics as QEnsemble stacks
 EVAL_COLUMNS = (
     "step",
     "ECP",
@@ -162,6 +163,11 @@ class Trainer:
         self.action_log: list[np.ndarray] | None = None  # set to a list to record env actions (tests)
         self._f1_pairs: list[tuple[float, float]] = []
         self._stop_requested = False
+        self._helper = (
+            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="hjspar-env")
+            if config.overlap_env_step
+            else None
+        )
         if resume:
             self.episode = self._restore()
         else:
@@ -236,15 +242,34 @@ class Trainer:
             return action, applied, intervened, value
         return action, action, False, math.nan
 
+    def _env_step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The env's step with the next frame encoded: (next observation vector, reward,
+        terminated, truncated, info). Touches only the env and the frozen encoder."""
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        return self.features.observation(next_obs), float(reward), terminated, truncated, info
+
+    def _update(self, batch: Batch) -> None:
+        if isinstance(self.learner, SPAR):
+            self.last_losses = self.learner.update(batch, self.step + 1)
+        else:
+            self.last_losses = self.learner.update(batch)
+
     def train_step(self) -> None:
         cfg, ep = self.config, self.episode
         _, env_action, intervened, learned_value = self._choose(ep.obs)
         if self.action_log is not None:
             self.action_log.append(env_action.copy())
-        next_obs, reward, terminated, truncated, info = self.env.step(env_action)
+        learns = self.step >= cfg.warmup_steps
+        if learns and self._helper is not None:
+            # the simulator (GIL released) and the VAE run on the second core during the update
+            batch = self.buffer.sample(cfg.sac.batch_size, self.device)
+            stepping = self._helper.submit(self._env_step, env_action)
+            self._update(batch)
+            next_vec, reward, terminated, truncated, info = stepping.result()
+        else:
+            next_vec, reward, terminated, truncated, info = self._env_step(env_action)
         applied = np.asarray(info.get("applied_action", env_action), np.float32)
         intervened = bool(info.get("intervened", intervened))
-        next_vec = self.features.observation(next_obs)
         row = self.buffer.add(
             ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened
         )
@@ -258,14 +283,9 @@ class Trainer:
         ep.obs, ep.l, ep.speed, ep.state = next_vec, float(info["lx"]), float(info["speed"]), state
         ep.previous_row, ep.reward, ep.length = row, ep.reward + reward, ep.length + 1
         ep.interventions += int(intervened)
+        if learns and self._helper is None:
+            self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
         self.step += 1
-
-        if self.step > cfg.warmup_steps:
-            batch = self.buffer.sample(cfg.sac.batch_size, self.device)
-            if isinstance(self.learner, SPAR):
-                self.last_losses = self.learner.update(batch, self.step)
-            else:
-                self.last_losses = self.learner.update(batch)
         if terminated or truncated:
             self._end_episode(info)
 
@@ -443,7 +463,9 @@ class Trainer:
         return self.step > 0 and self.step % self.config.eval_interval == 0 and not done
 
     def close(self) -> None:
-        """Closes the logs and the envs."""
+        """Closes the logs, the envs and the helper thread."""
+        if self._helper is not None:
+            self._helper.shutdown()
         self.writer.close()
         self.env.close()
         self.eval_env.close()
