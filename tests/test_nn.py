@@ -145,3 +145,21 @@ def test_a_q_ensemble_member_is_a_table2_q_network() -> None:
         ensemble.load_member(0, {"weight": torch.zeros(1)})
     with pytest.raises(ValueError, match="observation"):
         ensemble(torch.randn(3, 7, OBSERVATION_DIM), action)
+
+
+def test_the_squashed_gaussian_log_prob_is_the_change_of_variables_density() -> None:
+    """log pi(a) = log N(u; mu, std) - sum log(1 - tanh(u)^2) with u = atanh(a), against
+    torch.distributions in float64."""
+    torch.manual_seed(0)
+    actor = SquashedGaussianActor()
+    obs = torch.randn(200, OBSERVATION_DIM)
+    action, log_prob = actor(obs)
+    h = actor.trunk(actor.speed_encoder(obs))
+    mu = actor.mu_layer(h).double()
+    std = torch.clamp(actor.log_std_layer(h), -20.0, 2.0).exp().double()
+    inner = action.abs().max(1).values < 0.999  # atanh is ill-conditioned at the bounds
+    u = torch.atanh(action.double()[inner])
+    expected = torch.distributions.Normal(mu[inner], std[inner]).log_prob(u).sum(1)
+    expected = expected - torch.log1p(-(torch.tanh(u) ** 2)).sum(1)
+    torch.testing.assert_close(log_prob.double()[inner], expected, rtol=1e-4, atol=1e-4)
+    assert inner.sum() > 150

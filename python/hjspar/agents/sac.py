@@ -37,6 +37,7 @@ __all__ = [
     "clip_learner_action",
     "make_adam",
     "optimizer_step",
+    "parameter_list",
     "polyak_update",
 ]
 
@@ -88,7 +89,16 @@ def clip_learner_action(action: np.ndarray, clip_accel: bool = True) -> np.ndarr
 @torch.no_grad()
 def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
     """target <- tau * online + (1 - tau) * target, as one fused lerp over all tensors."""
-    torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), tau)
+    torch._foreach_lerp_(parameter_list(target), parameter_list(online), tau)
+
+
+def parameter_list(module: nn.Module) -> list[torch.Tensor]:
+    """``module``'s parameters, listed once: walking the module tree every update costs more than
+    the lerp itself. (Loading a state dict copies into the same tensors, so the list stays valid.)"""
+    cached = module.__dict__.get("_hjspar_parameters")
+    if cached is None:
+        cached = module.__dict__["_hjspar_parameters"] = list(module.parameters())
+    return cached
 
 
 def make_adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
@@ -206,7 +216,7 @@ class SAC:
         critic_loss, logs = self.critic_loss(batch)
         optimizer_step([self.critic_optimizer], critic_loss)
         actor_loss, log_prob = self.actor_loss(batch)
-        optimizer_step([self.actor_optimizer], actor_loss, inputs=list(self.actor.parameters()))
+        optimizer_step([self.actor_optimizer], actor_loss, inputs=parameter_list(self.actor))
         losses = {k: v.item() for k, v in logs.items()}
         losses["actor_loss"] = actor_loss.item()
         losses["entropy"] = -log_prob.detach().mean().item()

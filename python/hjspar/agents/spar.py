@@ -29,7 +29,15 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
-from hjspar.agents.sac import SAC, SACConfig, frozen_copy, make_adam, optimizer_step, polyak_update
+from hjspar.agents.sac import (
+    SAC,
+    SACConfig,
+    frozen_copy,
+    make_adam,
+    optimizer_step,
+    parameter_list,
+    polyak_update,
+)
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.networks import DeterministicActor, QEnsemble, QNetwork
 
@@ -267,7 +275,7 @@ class SPAR:
         critic_loss, logs = self.safety_critic_loss(batch, gamma)
         optimizer_step([self.safety_critic_optimizer], critic_loss)
         actor_loss = self.safety_actor_loss(batch)
-        optimizer_step([self.safety_actor_optimizer], actor_loss, inputs=list(self.safety_actor.parameters()))
+        optimizer_step([self.safety_actor_optimizer], actor_loss, inputs=parameter_list(self.safety_actor))
         self.update_safety_targets()
         return {
             **{k: v.item() for k, v in logs.items()},
@@ -292,7 +300,7 @@ class SPAR:
         optimizer_step(
             [sac.actor_optimizer, self.safety_actor_optimizer],
             sac_loss + safety_loss,
-            inputs=[*sac.actor.parameters(), *self.safety_actor.parameters()],
+            inputs=parameter_list(sac.actor) + parameter_list(self.safety_actor),
         )
         return {"actor_loss": sac_loss, "safety_actor_loss": safety_loss, "log_prob": log_prob}
 

@@ -20,7 +20,6 @@ import math
 
 import torch
 from torch import nn
-from torch.distributions import Normal
 from torch.nn import functional as F
 
 from hjspar.nn.vae import LATENT_DIM
@@ -34,6 +33,7 @@ ACTOR_HIDDEN = (64, 64, 32)
 REGRESSOR_HIDDEN = (32, 64, 64, 32, 32)
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 LOG_2 = math.log(2.0)
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
 
 __all__ = [
     "ACTION_DIM",
@@ -96,17 +96,17 @@ class SquashedGaussianActor(nn.Module):
         h = self.trunk(self.speed_encoder(observation))
         mu = self.mu_layer(h)
         log_std = torch.clamp(self.log_std_layer(h), LOG_STD_MIN, LOG_STD_MAX)
-        dist = Normal(mu, log_std.exp(), validate_args=False)  # checks cost more than the math here
-        pre_tanh = mu if deterministic else dist.rsample()
+        # the reparametrised sample u = mu + std * noise, written out: torch.distributions' Normal
+        # costs more than this arithmetic on a batch of 256
+        noise = torch.zeros_like(mu) if deterministic else torch.randn_like(mu)
+        pre_tanh = mu if deterministic else mu + log_std.exp() * noise
         action = torch.tanh(pre_tanh)
         if not with_log_prob:
             return action, None
+        gaussian_log_prob = -0.5 * noise.square() - log_std - HALF_LOG_2PI
         # log|d tanh(u)/du| = 2 (log 2 - u - softplus(-2u)), the stable form of log(1 - tanh^2).
-        log_prob = dist.log_prob(pre_tanh).sum(1)
-        log_prob = log_prob - (2 * (torch.log(torch.tensor(2.0)) - pre_tanh - F.softplus(-2 * pre_tanh))).sum(
-            1
-        )
-        return action, log_prob
+        log_det = 2 * (LOG_2 - pre_tanh - F.softplus(-2 * pre_tanh))
+        return action, (gaussian_log_prob - log_det).sum(1)
 
 
 class DeterministicActor(nn.Module):
@@ -142,17 +142,17 @@ class QNetwork(nn.Module):
 class BatchedLinear(nn.Module):
     """``members`` independent linear layers applied in one batched product, (n, N, in) -> (n, N, out).
 
-    Weights are (n, out, in) and biases (n, 1, out), member i laid out as ``nn.Linear``'s and
-    initialised the same way (uniform in +-1/sqrt(in))."""
+    Weights are (n, in, out), so that x @ W needs no transpose, and biases (n, 1, out); member i
+    is ``nn.Linear``'s weight transposed, initialised the same way (uniform in +-1/sqrt(in))."""
 
     def __init__(self, members: int, in_features: int, out_features: int) -> None:
         super().__init__()
         bound = 1.0 / math.sqrt(in_features)
-        self.weight = nn.Parameter(torch.empty(members, out_features, in_features).uniform_(-bound, bound))
+        self.weight = nn.Parameter(torch.empty(members, in_features, out_features).uniform_(-bound, bound))
         self.bias = nn.Parameter(torch.empty(members, 1, out_features).uniform_(-bound, bound))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.baddbmm(self.bias, x, self.weight.transpose(1, 2))
+        return torch.baddbmm(self.bias, x, self.weight)
 
 
 class QEnsemble(nn.Module):
@@ -181,9 +181,10 @@ class QEnsemble(nn.Module):
 
     @staticmethod
     def _chain(layers: nn.ModuleList, x: torch.Tensor) -> torch.Tensor:
+        last = len(layers) - 1
         for i, layer in enumerate(layers):
-            x = layer(x)
-            if i < len(layers) - 1:
+            x = torch.baddbmm(layer.bias, x, layer.weight)  # BatchedLinear, minus nn.Module's call cost
+            if i < last:
                 x = torch.relu(x)
         return x
 
@@ -223,13 +224,13 @@ class QEnsemble(nn.Module):
         if set(state) != expected:
             raise ValueError(f"not a QNetwork state dict: keys {sorted(set(state) ^ expected)} differ")
         for layer, prefix in self._pairs():
-            layer.weight[member].copy_(state[f"{prefix}.weight"])
+            layer.weight[member].copy_(state[f"{prefix}.weight"].T)
             layer.bias[member, 0].copy_(state[f"{prefix}.bias"])
 
     def member_state_dict(self, member: int) -> dict[str, torch.Tensor]:
         """Member ``member`` as a ``QNetwork`` state dict."""
         state = {}
         for layer, prefix in self._pairs():
-            state[f"{prefix}.weight"] = layer.weight[member].detach().clone()
+            state[f"{prefix}.weight"] = layer.weight[member].detach().T.contiguous()
             state[f"{prefix}.bias"] = layer.bias[member, 0].detach().clone()
         return state
