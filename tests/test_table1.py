@@ -44,6 +44,19 @@ def test_the_baselines_fill_both_tables_and_resume(tmp_path: Path, oval_value_fi
     assert [p.stat().st_mtime_ns for p in results] == stamps
 
 
+def test_a_report_of_finished_runs_trains_nothing(tmp_path: Path, oval_value_file: Path) -> None:
+    config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
+    run_table1(config, tmp_path)
+    more = dataclasses.replace(config, seeds=3, agents=("classical", "random"))
+    rows = run_table1(more, tmp_path, report_only=True)
+    assert [(r["key"], r["seeds"]) for r in rows] == [("classical", 1), ("random", 0)]
+    assert (
+        not (tmp_path / "runs" / "random").exists()
+        and not (tmp_path / "runs" / "classical" / "seed1").exists()
+    )
+    assert "| Classical (pure pursuit) | 1 |" in (tmp_path / "tables.md").read_text()
+
+
 def test_other_settings_do_not_reuse_a_directory(tmp_path: Path, oval_value_file: Path) -> None:
     config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
     run_table1(config, tmp_path)

@@ -42,6 +42,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     p.add_argument("--ray-address", help="run each (agent, seed) as a Ray task on this cluster")
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="train nothing: write the tables and figures of the runs finished so far",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -73,14 +78,22 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
 
-        run_table1(config, args.output, workers=args.workers, ray_address=args.ray_address, progress=progress)
+        run_table1(
+            config,
+            args.output,
+            workers=args.workers,
+            ray_address=args.ray_address,
+            progress=progress,
+            report_only=args.report_only,
+        )
     except ValueError as err:
         print(f"hjspar-experiment table1: error: {err}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, RunInterrupted):
         print("\nhjspar-experiment table1: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
-    with atomic_write(args.output / "command.txt", "w") as f:
+    # the training command's provenance stays; a report of finished runs gets its own
+    with atomic_write(args.output / ("report.txt" if args.report_only else "command.txt"), "w") as f:
         f.write(provenance("hjspar-experiment", args.argv, started, commit))
     print((args.output / "tables.md").read_text())
     return 0

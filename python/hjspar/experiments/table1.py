@@ -276,8 +276,12 @@ def run_table1(
     workers: int = 1,
     ray_address: str | None = None,
     progress: Callable[[Job, dict[str, Any]], None] | None = None,
+    report_only: bool = False,
 ) -> list[dict[str, Any]]:
-    """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``."""
+    """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``.
+
+    ``report_only``: run nothing; the tables and figures of the runs finished so far (the tables'
+    ``seeds`` column says how many each agent has)."""
     global _interrupted
     _interrupted = False  # a new experiment in this process (the in-process path)
     out = Path(out)
@@ -292,7 +296,13 @@ def run_table1(
         if progress is not None:
             progress(job, result)
 
-    if ray_address is not None:
+    if report_only:
+        for job in jobs:
+            done = job.directory(out) / "result.json"
+            if done.is_file():
+                results[job] = json.loads(done.read_text())
+        jobs = [j for j in jobs if j in results]
+    elif ray_address is not None:
         _run_on_ray(ray_address, jobs, args, finished)
     elif workers <= 1:
         for job in jobs:
@@ -398,10 +408,15 @@ def _write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
 # --- figures ------------------------------------------------------------------------------------
 
 
+def _finished_seeds(out: Path, agent: str, seeds: int) -> list[int]:
+    """The seeds below ``seeds`` whose run finished (the figures show those, as the tables do)."""
+    return [s for s in range(seeds) if (Job(agent, s).directory(out) / "result.json").is_file()]
+
+
 def _learner_curves(out: Path, agent: str, seeds: int, key: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(steps, values (seeds, steps)) of an eval.csv column across the seeds that have it."""
+    """(steps, values (seeds, steps)) of an eval.csv column across the finished seeds."""
     curves = []
-    for seed in range(seeds):
+    for seed in _finished_seeds(out, agent, seeds):
         rows = _read_csv(Job(agent, seed).directory(out) / "eval.csv")
         if rows:
             curves.append({int(_number(r["step"])): _number(r[key]) for r in rows})
@@ -418,7 +433,7 @@ def _window_rates(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Training interventions/km and violations/km per ``window`` steps, (seeds, windows) each."""
     per_seed = []
-    for seed in range(seeds):
+    for seed in _finished_seeds(out, agent, seeds):
         rows = _read_csv(Job(agent, seed).directory(out) / "episodes.csv")
         if rows:
             per_seed.append(rows)
@@ -448,6 +463,9 @@ def _band(ax: Any, x: np.ndarray, values: np.ndarray, label: str) -> None:
     ax.fill_between(x, low, high, alpha=0.2, color=line.get_color(), linewidth=0)
 
 
+BASELINE_STYLES = {"random": ":", "saferandom": "--", "classical": "-."}  # grey lines, told apart
+
+
 def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
     """fig4.png (evaluation ECP and AATS versus steps), fig8.png and fig9.png (training
     interventions/km and violations/km per ``window`` steps); mean over seeds, min-max band;
@@ -472,7 +490,13 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
                 _band(ax, curves[0], curves[1], AGENTS[agent][0])
         for agent in baselines:
             if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
-                ax.axhline(table[agent][f"{key}_mean"], linestyle="--", linewidth=1, label=AGENTS[agent][0])
+                ax.axhline(
+                    table[agent][f"{key}_mean"],
+                    linestyle=BASELINE_STYLES[agent],
+                    color="0.35",
+                    linewidth=1,
+                    label=AGENTS[agent][0],
+                )
         ax.set_xlabel("training steps")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
