@@ -455,12 +455,13 @@ def _window_rates(
     return edges[1:], interventions, violations
 
 
-def _band(ax: Any, x: np.ndarray, values: np.ndarray, label: str) -> None:
+def _band(ax: Any, x: np.ndarray, values: np.ndarray, agent: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # windows without an episode are NaN
         mean, low, high = np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
-    (line,) = ax.plot(x, mean, label=label)
-    ax.fill_between(x, low, high, alpha=0.2, color=line.get_color(), linewidth=0)
+    color = f"C{LEARNERS.index(agent)}"  # one colour per agent in every figure
+    ax.plot(x, mean, label=AGENTS[agent][0], color=color)
+    ax.fill_between(x, low, high, alpha=0.2, color=color, linewidth=0)
 
 
 BASELINE_STYLES = {"random": ":", "saferandom": "--", "classical": "-."}  # grey lines, told apart
@@ -487,7 +488,7 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
         for agent in learners:
             curves = _learner_curves(out, agent, config.seeds, key)
             if curves is not None:
-                _band(ax, curves[0], curves[1], AGENTS[agent][0])
+                _band(ax, curves[0], curves[1], agent)
         for agent in baselines:
             if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
                 ax.axhline(
@@ -511,7 +512,7 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
         for agent in learners:
             rates = _window_rates(out, agent, config.seeds, window)
             if rates is not None and (index == 2 or agent != "sac"):  # SAC never intervenes
-                _band(ax, rates[0], rates[index], AGENTS[agent][0])
+                _band(ax, rates[0], rates[index], agent)
         ax.set_xlabel("training steps")
         ax.set_ylabel(f"{label} (training, per {window:,} steps)")
         ax.grid(alpha=0.3)
