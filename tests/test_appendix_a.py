@@ -61,6 +61,23 @@ def test_clipped_double_q_takes_the_minimum_of_the_members() -> None:
     torch.testing.assert_close(study.state_value(q, x), expected)
 
 
+def test_the_bounded_head_never_exceeds_the_margin() -> None:
+    torch.manual_seed(0)
+    q = study.QEnsemble(2, in_dim=3, hidden=(8,), n_controls=3, bounded_by_margin=True)
+    x, margin = torch.randn(50, 3), torch.randn(50)
+    values = q(x, margin)
+    assert values.shape == (2, 50, 3) and bool((values < margin[None, :, None]).all())
+    assert bool((study.state_value(q, x, margin) < margin).all())
+    with pytest.raises(ValueError, match="needs l"):
+        q(x)
+    assert study.RunConfig(system="dubins").bounded_by_margin is True
+    assert study.RunConfig(system="double_integrator").bounded_by_margin is False
+    # a run stored before the switch existed had the plain head
+    old = study.RunConfig(system="dubins").to_dict()
+    del old["bounded_by_margin"]
+    assert study.RunConfig.from_dict(old).bounded_by_margin is False
+
+
 def test_soft_update_moves_the_target_by_tau() -> None:
     torch.manual_seed(0)
     online, target = study.QEnsemble(1, 2, (4,), 2), study.QEnsemble(1, 2, (4,), 2)

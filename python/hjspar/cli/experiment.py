@@ -104,6 +104,13 @@ def _appendix_a_arguments(parser: argparse.ArgumentParser) -> None:
         help="rate of the evaluated Polyak average of the weights, 0: the online network "
         "(default: RunConfig's)",
     )
+    parser.add_argument(
+        "--head",
+        choices=("auto", "plain", "bounded"),
+        default="auto",
+        help="Q head: bounded, l(x) - softplus(MLP(x)) <= l(x); plain, MLP(x); auto (default): "
+        "each system's (bounded for the Dubins car, plain for the double integrator)",
+    )
 
 
 def _run_appendix_a(args: argparse.Namespace) -> int:
@@ -151,6 +158,7 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
             for field in ("gamma_max", "average_rate")
             if getattr(args, field) is not None
         },
+        **({} if args.head == "auto" else {"bounded_by_margin": args.head == "bounded"}),
     )
     count = [0]
 

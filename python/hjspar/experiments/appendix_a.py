@@ -48,6 +48,7 @@ FIELDS_ADDED_LATER: dict[str, object] = {
     "weight_decay": 0.0,
     "layer_norm": False,
     "residual_gradient": False,
+    "bounded_by_margin": False,  # every run stored before the switch had the plain head
 }
 
 
@@ -101,6 +102,14 @@ class RunConfig:
         residual_gradient: differentiate the loss through the bootstrapped V(x') as well
             (Baird's residual gradient; exact for deterministic transitions) instead of
             treating the target as a constant.
+        bounded_by_margin: the Q head Q(x, u) = l(x) - softplus(net(x)_u), so that Q <= l(x)
+            holds by construction, as it does for the true safety value; else Q = net(x)_u.
+            l(x) is the known constraint the transitions already carry, so the learning stays
+            model-free; the hidden layers are the issue's. None picks the system's default:
+            on for the Dubins car, whose l = |(x, y)| - 1 is a cone the [32, 32, 32] network
+            smooths on every backup (band 83.9 % instead of 72.1 %, 5 seeds), off for the
+            double integrator, whose l = 1 - |x| is two planes and where the bound costs
+            accuracy (results/appendix_a/README.md).
     """
 
     system: SystemName
@@ -124,6 +133,7 @@ class RunConfig:
     weight_decay: float = 0.0
     layer_norm: bool = False
     residual_gradient: bool = False
+    bounded_by_margin: bool | None = None
 
     def __post_init__(self) -> None:
         if self.system not in SYSTEM_NAMES:
@@ -152,6 +162,8 @@ class RunConfig:
             raise ValueError("RunConfig: learning_rate and dt must be positive")
         if not self.hidden:
             object.__setattr__(self, "hidden", SYSTEMS[self.system].hidden)
+        if self.bounded_by_margin is None:
+            object.__setattr__(self, "bounded_by_margin", SYSTEMS[self.system].bounded_by_margin)
         if any(int(w) < 1 for w in self.hidden):
             raise ValueError(f"RunConfig.hidden: widths must be positive, got {self.hidden}")
         object.__setattr__(self, "hidden", tuple(int(w) for w in self.hidden))
@@ -233,6 +245,7 @@ class System:
         periodic_dims: angle axes (fed to the network as cos and sin).
         controls: the discrete control set of the Q network (the model's single control).
         hidden: the paper's hidden layer widths.
+        bounded_by_margin: the default Q head (RunConfig.bounded_by_margin).
         ground_truth_shape: the level-set grid of the ground truth.
         ground_truth_accuracy: the solver preset of the ground truth (see the systems below).
         margin: l(x) for (N, d) states.
@@ -246,6 +259,7 @@ class System:
     periodic_dims: tuple[int, ...]
     controls: tuple[float, ...]
     hidden: tuple[int, ...]
+    bounded_by_margin: bool
     ground_truth_shape: tuple[int, ...]
     ground_truth_accuracy: Accuracy
     margin: Callable[[np.ndarray], np.ndarray]
@@ -285,6 +299,7 @@ SYSTEMS: dict[SystemName, System] = {
         periodic_dims=(),
         controls=(-1.0, 1.0),
         hidden=(16, 16),
+        bounded_by_margin=False,  # 10 seeds: 95.6 / 82.0 % bounded against 97.35 / 83.7 plain
         ground_truth_shape=(201, 201),
         ground_truth_accuracy="very_high",
         margin=_double_integrator_margin,
@@ -298,6 +313,7 @@ SYSTEMS: dict[SystemName, System] = {
         periodic_dims=(2,),
         controls=(-1.0, 0.0, 1.0),
         hidden=(32, 32, 32),
+        bounded_by_margin=True,  # 5 seeds: 99.4 / 83.9 % bounded against 98.1 / 72.1 plain
         ground_truth_shape=(101, 101, 101),
         # WENO5 keeps a small limit cycle inside the disk near the cone tip of l at the origin
         # (max |dV|/dt ~ 5e-3 at any horizon), so it never meets the convergence test; WENO3
@@ -394,7 +410,8 @@ class QEnsemble(nn.Module):
     each layer of all members computed in one batched matmul (clipped double-Q costs about what
     one network does). Layers are initialised as ``nn.Linear`` does.
 
-    ``forward`` maps (B, in_dim) features to (members, B, n_controls) Q values.
+    ``forward`` maps (B, in_dim) features to (members, B, n_controls) Q values; with
+    ``bounded_by_margin`` it takes l(x) too and returns l(x) - softplus(MLP(x)), never above l(x).
     """
 
     def __init__(
@@ -405,9 +422,11 @@ class QEnsemble(nn.Module):
         n_controls: int,
         activation: Literal["relu", "tanh"] = "relu",
         layer_norm: bool = False,
+        bounded_by_margin: bool = False,
     ) -> None:
         super().__init__()
         self.layer_norm = layer_norm
+        self.bounded_by_margin = bounded_by_margin
         self.activation = torch.tanh if activation == "tanh" else torch.relu
         sizes = [in_dim, *hidden, n_controls]
         self.weights = nn.ParameterList()
@@ -426,7 +445,15 @@ class QEnsemble(nn.Module):
     def members(self) -> int:
         return self.weights[0].shape[0]
 
-    def forward(self, features: torch.Tensor) -> torch.Tensor:
+    def forward(self, features: torch.Tensor, margin: torch.Tensor | None = None) -> torch.Tensor:
+        h = self._mlp(features)
+        if not self.bounded_by_margin:
+            return h
+        if margin is None:
+            raise ValueError("QEnsemble: a head bounded by the margin needs l(x) (margin=...)")
+        return margin[None, :, None] - nn.functional.softplus(h)
+
+    def _mlp(self, features: torch.Tensor) -> torch.Tensor:
         h = features.expand(self.members, *features.shape)
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
@@ -448,9 +475,10 @@ def safety_bellman_target(margin: torch.Tensor, next_value: torch.Tensor, gamma:
     return (1.0 - gamma) * margin + gamma * torch.minimum(margin, next_value)
 
 
-def state_value(q: QEnsemble, features: torch.Tensor) -> torch.Tensor:
-    """V(x) = max_u Q(x, u); with two members (clipped double-Q) Q is their minimum."""
-    return q(features).min(dim=0).values.max(dim=1).values
+def state_value(q: QEnsemble, features: torch.Tensor, margin: torch.Tensor | None = None) -> torch.Tensor:
+    """V(x) = max_u Q(x, u); with two members (clipped double-Q) Q is their minimum. ``margin``:
+    l(x), which a head bounded by the margin needs."""
+    return q(features, margin).min(dim=0).values.max(dim=1).values
 
 
 @torch.no_grad()
@@ -473,6 +501,7 @@ class Transitions:
     control_index: torch.Tensor  # (N,) index into System.controls
     margin: torch.Tensor  # (N,) l(x), measured before the step
     next_features: torch.Tensor  # (N, feature_dim) of x'
+    next_margin: torch.Tensor  # (N,) l(x'): what a head bounded by the margin needs at x'
 
 
 def collect_transitions(system: System, cfg: RunConfig, rng: np.random.Generator) -> Transitions:
@@ -485,13 +514,15 @@ def collect_transitions(system: System, cfg: RunConfig, rng: np.random.Generator
         control_index=torch.from_numpy(index),
         margin=torch.from_numpy(system.margin(states).astype(np.float32)),
         next_features=torch.from_numpy(system.features(next_states)),
+        next_margin=torch.from_numpy(system.margin(next_states).astype(np.float32)),
     )
 
 
 @torch.no_grad()
 def accuracy(system: System, q: QEnsemble, evaluation: EvaluationSet) -> float:
     """Fraction of states whose learned sign (V >= 0: safe) matches the ground truth."""
-    v = state_value(q, torch.from_numpy(system.features(evaluation.states)))
+    margin = torch.from_numpy(system.margin(evaluation.states).astype(np.float32))
+    v = state_value(q, torch.from_numpy(system.features(evaluation.states)), margin)
     return float(np.mean((v.numpy() >= 0.0) == evaluation.safe))
 
 
@@ -545,7 +576,15 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
 
     members = 2 if cfg.double_q else 1
     n_controls = len(system.controls)
-    online = QEnsemble(members, system.feature_dim, cfg.hidden, n_controls, cfg.activation, cfg.layer_norm)
+    online = QEnsemble(
+        members,
+        system.feature_dim,
+        cfg.hidden,
+        n_controls,
+        cfg.activation,
+        cfg.layer_norm,
+        bool(cfg.bounded_by_margin),
+    )
     target = copy.deepcopy(online).requires_grad_(False)
     evaluated = copy.deepcopy(online).requires_grad_(False) if cfg.average_rate > 0 else online
     optimiser = torch.optim.Adam(
@@ -570,10 +609,12 @@ def train(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> Ru
         idx = batches[update - 1]
         with torch.set_grad_enabled(cfg.residual_gradient):
             bootstrap = online if cfg.residual_gradient else target
-            next_value = state_value(bootstrap, buffer.next_features[idx])
+            next_value = state_value(bootstrap, buffer.next_features[idx], buffer.next_margin[idx])
             y = safety_bellman_target(buffer.margin[idx], next_value, gamma)
         u = buffer.control_index[idx].expand(online.members, -1).unsqueeze(-1)
-        q_taken = online(buffer.features[idx]).gather(2, u).squeeze(-1)  # (members, batch)
+        q_taken = (
+            online(buffer.features[idx], buffer.margin[idx]).gather(2, u).squeeze(-1)
+        )  # (members, batch)
         loss = (q_taken - y).square().mean(dim=1).sum()
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
