@@ -515,6 +515,8 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
                 _band(ax, rates[0], rates[index], agent)
         ax.set_xlabel("training steps")
         ax.set_ylabel(f"{label} (training, per {window:,} steps)")
+        # rates span orders of magnitude between agents (0.01 to 100 per km): linear to 0.1, log above
+        ax.set_yscale("symlog", linthresh=0.1)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=7)
