@@ -105,7 +105,8 @@ def test_safety_critic_step_moves_towards_the_target() -> None:
     assert after < before
     twin = SPAR(SPARConfig(clipped_double_q=True))
     assert twin.safety_critic.members == 2
-    assert twin.update_safety(batch, 0)["safety_gamma"] == pytest.approx(0.85)
+    losses = twin.update(batch, 0)
+    assert losses["safety_gamma"] == pytest.approx(0.85) and np.isfinite(losses["safety_critic_loss"])
 
 
 def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None:
@@ -137,6 +138,8 @@ def test_intervention_tests() -> None:
     assert algorithm1.decide(obs, action)[1]
     with pytest.raises(ValueError, match="intervention_test"):
         SPARConfig(intervention_test="always")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="margin: expected a finite"):
+        SPARConfig(margin=float("nan"))  # NaN would never intervene
 
 
 def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:

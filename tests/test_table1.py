@@ -98,6 +98,10 @@ def test_the_cli_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[s
         ["table1", "--value", str(tmp_path), "--agents", "sac,dqn", "-o", str(tmp_path / "x")]
     )
     assert code == 2 and "unknown ['dqn']" in capsys.readouterr().err
+    code = experiment_main(
+        ["table1", "--value", str(tmp_path), "--spar-margin", "nan", "-o", str(tmp_path / "x")]
+    )
+    assert code == 2 and "spar_margin: expected a finite" in capsys.readouterr().err
 
 
 def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_value_file: Path) -> None:

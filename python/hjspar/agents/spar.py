@@ -126,6 +126,8 @@ class SPARConfig:
             raise ValueError(f"creep_speed: expected a speed >= 0 m/s, got {self.creep_speed}")
         if not 0 <= self.creep_accel <= 1:
             raise ValueError(f"creep_accel: expected a normalised accel in [0, 1], got {self.creep_accel}")
+        if not np.isfinite(self.margin):
+            raise ValueError(f"margin: expected a finite safety value in metres, got {self.margin}")
         if not 0 < self.gamma_base < 1 or not 0 <= self.fixed_gamma < 1:
             raise ValueError("gamma_base and fixed_gamma: expected in (0, 1)")
 
@@ -268,20 +270,6 @@ class SPAR:
     def update_safety_targets(self) -> None:
         polyak_update(self.safety_critic, self.safety_critic_target, self.config.safety_tau)
         polyak_update(self.safety_actor, self.safety_actor_target, self.config.safety_tau)
-
-    def update_safety(self, batch: Batch, step: int) -> dict[str, float]:
-        """One step of the safety critic, one of the safety actor, then their targets."""
-        gamma = self.gamma(step)
-        critic_loss, logs = self.safety_critic_loss(batch, gamma)
-        optimizer_step([self.safety_critic_optimizer], critic_loss)
-        actor_loss = self.safety_actor_loss(batch)
-        optimizer_step([self.safety_actor_optimizer], actor_loss, inputs=parameter_list(self.safety_actor))
-        self.update_safety_targets()
-        return {
-            **{k: v.item() for k, v in logs.items()},
-            "safety_actor_loss": actor_loss.item(),
-            "safety_gamma": gamma,
-        }
 
     def update_critics(self, batch: Batch, gamma: float) -> dict[str, torch.Tensor]:
         """The performance twin critics and Q_S, one step each in one backward pass."""

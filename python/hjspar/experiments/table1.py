@@ -105,6 +105,8 @@ class Table1Config:
         unknown = [a for a in self.agents if a not in AGENTS]
         if unknown:
             raise ValueError(f"agents: unknown {unknown}; expected some of {', '.join(AGENTS)}")
+        if self.spar_margin is not None and not math.isfinite(self.spar_margin):
+            raise ValueError(f"spar_margin: expected a finite safety value in metres, got {self.spar_margin}")
         if self.steps < 1 or self.seeds < 1:
             raise ValueError(f"steps and seeds: expected >= 1, got {self.steps} and {self.seeds}")
 
