@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from hjspar.agents import SPAR
+from hjspar.agents.sac import make_adam
 from hjspar.nn import (
     FEATURE_DIM,
     OBSERVATION_DIM,
@@ -20,7 +23,9 @@ from hjspar.nn import (
     vae_loss,
 )
 from hjspar.nn.features import load_vae, save_vae, select_device
+from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
 from hjspar.nn.vae import HIDDEN_DIM
+from hjspar.training.replay import Batch
 
 
 def test_vae_closes_on_the_spar_crop() -> None:
@@ -163,3 +168,76 @@ def test_the_squashed_gaussian_log_prob_is_the_change_of_variables_density() -> 
     expected = expected - torch.log1p(-(torch.tanh(u) ** 2)).sum(1)
     torch.testing.assert_close(log_prob.double()[inner], expected, rtol=1e-4, atol=1e-4)
     assert inner.sum() > 150
+
+
+def test_flat_parameters_are_views_of_one_buffer() -> None:
+    """Flattening keeps the network's function, state dict and gradients; only the storage moves."""
+    torch.manual_seed(0)
+    module = QEnsemble(2)
+    reference = copy.deepcopy(module)
+    flat = FlatParameters(module)
+    obs, action = torch.randn(9, OBSERVATION_DIM), torch.rand(9, 2)
+    torch.testing.assert_close(module(obs, action), reference(obs, action), rtol=0, atol=0)
+    for (name, a), (_, b) in zip(module.state_dict().items(), reference.state_dict().items(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0, msg=name)
+    module(obs, action).sum().backward()
+    reference(obs, action).sum().backward()
+    torch.testing.assert_close(flat.grad, torch.cat([p.grad.reshape(-1) for p in reference.parameters()]))
+    assert all(p.grad.data_ptr() != 0 for p in module.parameters())
+    with torch.no_grad():
+        flat.data.zero_()  # the module reads the buffer
+    assert torch.count_nonzero(module(obs, action)) == 0
+    module.load_state_dict(reference.state_dict())  # and loading writes into it
+    torch.testing.assert_close(flat.data, torch.cat([p.detach().reshape(-1) for p in reference.parameters()]))
+    flat.zero_grad()
+    assert not flat.grad.any() and all(not p.grad.any() for p in module.parameters())
+
+
+def test_flat_adam_steps_as_torch_adam_does() -> None:
+    """FlatAdam (its direct fused kernel after the first step) against torch's Adam, per tensor,
+    over steps and a state-dict round trip."""
+    torch.manual_seed(0)
+    module = SquashedGaussianActor()
+    reference = copy.deepcopy(module)
+    reference_adam = make_adam(reference.parameters(), 3e-3)
+    flat = FlatParameters(module)
+    adam = FlatAdam(flat, 3e-3)
+    obs = torch.randn(32, OBSERVATION_DIM)
+
+    def step(net: torch.nn.Module, optimizer: torch.optim.Optimizer) -> None:
+        optimizer.zero_grad()
+        action, _ = net(obs, deterministic=True)
+        (action**2).sum().backward()
+        optimizer.step()
+
+    for i in range(6):
+        step(module, adam)
+        step(reference, reference_adam)
+        if i == 2:
+            restored = FlatAdam(flat, 1.0)
+            restored.load_state_dict(copy.deepcopy(adam.state_dict()))
+            adam = restored
+    for a, b in zip(module.parameters(), reference.parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+    assert adam.param_groups[0]["lr"] == 3e-3  # restored with the state
+    target, target_flat = flat_copy(module)
+    polyak_update(flat, target_flat, 0.5)
+    assert all(not p.requires_grad for p in target.parameters())
+    with pytest.raises(ValueError, match="without gradients"):
+        FlatAdam(target_flat, 1e-3)
+
+
+def test_a_copied_agent_trains_its_own_weights() -> None:
+    """Deep-copying an agent goes through its state dict, so the copy's optimisers step the copy."""
+    torch.manual_seed(0)
+    agent = SPAR()
+    twin = copy.deepcopy(agent)
+    before = [p.clone() for p in agent.safety_actor.parameters()]
+    obs = torch.randn(16, OBSERVATION_DIM)
+    loss = twin.safety_actor_loss(Batch(obs=obs))
+    twin.safety_actor_optimizer.zero_grad()
+    loss.backward(inputs=twin.safety_actor_flat.tensors)
+    twin.safety_actor_optimizer.step()
+    for a, b in zip(before, agent.safety_actor.parameters(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert any(not torch.equal(a, b) for a, b in zip(before, twin.safety_actor.parameters(), strict=True))

@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from hjspar.agents import SAC, SACConfig
-from hjspar.agents.sac import LEARNER_ACCEL_MIN, clip_learner_action, polyak_update
+from hjspar.agents.sac import LEARNER_ACCEL_MIN, clip_learner_action
 from hjspar.nn import OBSERVATION_DIM, QNetwork
+from hjspar.nn.flat import polyak_update
 from hjspar.training.replay import ReplayBuffer
 
 

@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from torch import nn
 
 from hjspar.nn.features import FeatureExtractor
+from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
 from hjspar.nn.networks import ACTION_DIM, QEnsemble, SquashedGaussianActor
 
 if TYPE_CHECKING:
@@ -37,8 +37,6 @@ __all__ = [
     "clip_learner_action",
     "make_adam",
     "optimizer_step",
-    "parameter_list",
-    "polyak_update",
 ]
 
 
@@ -86,21 +84,6 @@ def clip_learner_action(action: np.ndarray, clip_accel: bool = True) -> np.ndarr
     return out
 
 
-@torch.no_grad()
-def polyak_update(online: nn.Module, target: nn.Module, tau: float) -> None:
-    """target <- tau * online + (1 - tau) * target, as one fused lerp over all tensors."""
-    torch._foreach_lerp_(parameter_list(target), parameter_list(online), tau)
-
-
-def parameter_list(module: nn.Module) -> list[torch.Tensor]:
-    """``module``'s parameters, listed once: walking the module tree every update costs more than
-    the lerp itself. (Loading a state dict copies into the same tensors, so the list stays valid.)"""
-    cached = module.__dict__.get("_hjspar_parameters")
-    if cached is None:
-        cached = module.__dict__["_hjspar_parameters"] = list(module.parameters())
-    return cached
-
-
 def make_adam(params: Iterable[torch.Tensor], lr: float) -> torch.optim.Adam:
     """Adam, fused into one kernel where this torch supports it (several times faster here: the
     networks are small, so per-tensor overhead dominates an update)."""
@@ -124,13 +107,6 @@ def optimizer_step(
         optimizer.step()
 
 
-def frozen_copy(module: nn.Module) -> nn.Module:
-    target = copy.deepcopy(module)
-    for p in target.parameters():
-        p.requires_grad_(False)
-    return target
-
-
 class SAC:
     """Soft actor-critic with twin critics and clipped double-Q targets."""
 
@@ -146,9 +122,12 @@ class SAC:
         cfg = self.config
         self.actor = SquashedGaussianActor().to(self.device)
         self.critic = QEnsemble(2).to(self.device)  # the twin critics Q1, Q2
-        self.critic_target = frozen_copy(self.critic)
-        self.actor_optimizer = make_adam(self.actor.parameters(), cfg.lr)
-        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr)
+        # each network's parameters in one buffer: one-tensor optimizer steps and target updates
+        self.actor_flat = FlatParameters(self.actor)
+        self.critic_flat = FlatParameters(self.critic)
+        self.critic_target, self.critic_target_flat = flat_copy(self.critic)
+        self.actor_optimizer = FlatAdam(self.actor_flat, cfg.lr)
+        self.critic_optimizer = FlatAdam(self.critic_flat, cfg.lr)
         self.log_alpha = torch.tensor(float(np.log(cfg.alpha)), device=self.device, requires_grad=True)
         self.alpha_optimizer = make_adam([self.log_alpha], cfg.lr)
         self.target_entropy = cfg.target_entropy if cfg.target_entropy is not None else -float(ACTION_DIM)
@@ -209,14 +188,14 @@ class SAC:
         return {"alpha_loss": alpha_loss.item(), "alpha": self.alpha}
 
     def update_targets(self) -> None:
-        polyak_update(self.critic, self.critic_target, self.config.tau)
+        polyak_update(self.critic_flat, self.critic_target_flat, self.config.tau)
 
     def update(self, batch: Batch) -> dict[str, float]:
         """One critic step, one actor step (and alpha step), then the target update."""
         critic_loss, logs = self.critic_loss(batch)
         optimizer_step([self.critic_optimizer], critic_loss)
         actor_loss, log_prob = self.actor_loss(batch)
-        optimizer_step([self.actor_optimizer], actor_loss, inputs=parameter_list(self.actor))
+        optimizer_step([self.actor_optimizer], actor_loss, inputs=self.actor_flat.tensors)
         losses = {k: v.item() for k, v in logs.items()}
         losses["actor_loss"] = actor_loss.item()
         losses["entropy"] = -log_prob.detach().mean().item()
@@ -225,6 +204,14 @@ class SAC:
         return losses
 
     # --- checkpoints ----------------------------------------------------------------------------
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> SAC:
+        """A copy through the state dict: copying the modules one by one would break their
+        parameters' views of the flat buffers the optimizers step. The encoder is shared."""
+        with torch.random.fork_rng(devices=[]):  # a new SAC draws initial weights: keep the RNG
+            twin = SAC(self.config, self.features, self.device)
+        twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
+        return twin
 
     def state_dict(self) -> dict[str, Any]:
         modules = ("actor", "critic", "critic_target")

@@ -18,6 +18,7 @@ action, Q_S(x, u) < eps, is ``intervention_test="performance_action"``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import pickle
@@ -29,16 +30,9 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
-from hjspar.agents.sac import (
-    SAC,
-    SACConfig,
-    frozen_copy,
-    make_adam,
-    optimizer_step,
-    parameter_list,
-    polyak_update,
-)
+from hjspar.agents.sac import SAC, SACConfig, optimizer_step
 from hjspar.nn.features import FeatureExtractor
+from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
 from hjspar.nn.networks import DeterministicActor, QEnsemble, QNetwork
 
 if TYPE_CHECKING:
@@ -177,11 +171,13 @@ class SPAR:
         self.safety_actor = DeterministicActor().to(self.device)
         # Q_S, or twin Q_S with clipped double-Q (member 0 acts and trains the actor, as in TD3)
         self.safety_critic = QEnsemble(2 if self.config.clipped_double_q else 1).to(self.device)
-        self.safety_actor_target = frozen_copy(self.safety_actor)
-        self.safety_critic_target = frozen_copy(self.safety_critic)
+        self.safety_actor_flat = FlatParameters(self.safety_actor)
+        self.safety_critic_flat = FlatParameters(self.safety_critic)
+        self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
+        self.safety_critic_target, self.safety_critic_target_flat = flat_copy(self.safety_critic)
         lr = self.config.safety_lr
-        self.safety_actor_optimizer = make_adam(self.safety_actor.parameters(), lr)
-        self.safety_critic_optimizer = make_adam(self.safety_critic.parameters(), lr)
+        self.safety_actor_optimizer = FlatAdam(self.safety_actor_flat, lr)
+        self.safety_critic_optimizer = FlatAdam(self.safety_critic_flat, lr)
 
     def safety_q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q_S(x, u), (N,): the (first) safety critic."""
@@ -268,8 +264,8 @@ class SPAR:
         return -self.safety_q(batch.obs, self.safety_actor(batch.obs)).mean()
 
     def update_safety_targets(self) -> None:
-        polyak_update(self.safety_critic, self.safety_critic_target, self.config.safety_tau)
-        polyak_update(self.safety_actor, self.safety_actor_target, self.config.safety_tau)
+        polyak_update(self.safety_critic_flat, self.safety_critic_target_flat, self.config.safety_tau)
+        polyak_update(self.safety_actor_flat, self.safety_actor_target_flat, self.config.safety_tau)
 
     def update_critics(self, batch: Batch, gamma: float) -> dict[str, torch.Tensor]:
         """The performance twin critics and Q_S, one step each in one backward pass."""
@@ -288,7 +284,7 @@ class SPAR:
         optimizer_step(
             [sac.actor_optimizer, self.safety_actor_optimizer],
             sac_loss + safety_loss,
-            inputs=parameter_list(sac.actor) + parameter_list(self.safety_actor),
+            inputs=sac.actor_flat.tensors + self.safety_actor_flat.tensors,
         )
         return {"actor_loss": sac_loss, "safety_actor_loss": safety_loss, "log_prob": log_prob}
 
@@ -310,6 +306,13 @@ class SPAR:
         return losses
 
     # --- checkpoints ----------------------------------------------------------------------------
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> SPAR:
+        """A copy through the state dict (see ``SAC.__deepcopy__``); the encoder is shared."""
+        with torch.random.fork_rng(devices=[]):
+            twin = SPAR(self.config, self.features, self.device, self.total_steps)
+        twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
+        return twin
 
     def state_dict(self) -> dict[str, Any]:
         return {
