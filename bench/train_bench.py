@@ -3,16 +3,16 @@
 Each agent trains on Thruxton through the real ``Trainer`` (192x144 camera, SPAR crop, frozen
 VAE encode per frame, replay of features, one batch-256 update per step after the warm-up).
 The warm-up steps fill the buffer untimed; then ``--steps`` steps with updates are timed by wall
-clock and by this process's CPU time (the machine may be shared: CPU time counts only our work,
-with ``--threads 1`` close to what one quiet core gives). A breakdown times the pieces alone (CPU time).
-Evaluation and checkpoints are pushed out of the timed window (they are not per-step work).
-Each agent runs twice, serial (``overlap_env_step=False``: env step, encode, update one after
-the other on one core) and overlapped (the default: the env step and the encode run in a helper
-thread during the update), so the second core's share is measured side by side.
+clock and by the main process's CPU time. Evaluation and checkpoints are pushed out of the timed
+window (they are not per-step work). Each agent runs in two modes, serial
+(``overlap_env_step=False``: env step, encode and update one after the other on one core) and
+overlapped (the default: the env step and the encode run in the env worker process during the
+update), alternated ``--repeats`` times so that a slow spell of a shared machine hits both; the
+median is reported with every run. A breakdown times the pieces alone (CPU time).
 The VAE is randomly initialised: its cost does not depend on its weights. SPAR runs cold
 (``spar_cold``): the warm start changes weights, not cost.
 
-Usage: python bench/train_bench.py [--steps 2000] [--warmup 500] [--threads 1] [--device auto]
+Usage: python bench/train_bench.py [--steps 2000] [--warmup 500] [--repeats 3] [--threads 1]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import torch
 
 from hjspar._atomic import atomic_write
 from hjspar.training import Trainer, preset
+from hjspar.training.trainer import make_env
 
 TARGET_STEPS_PER_S = 150.0
 
@@ -62,59 +63,94 @@ def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str,
         wall, cpu = time.perf_counter(), time.process_time()
         trainer.run()
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        trainer.close()
+    return {"steps_per_s_wall": args.steps / wall, "steps_per_s_cpu": args.steps / cpu}
 
-        frame = trainer.env.unwrapped._observe()
+
+def breakdown(name: str, args: argparse.Namespace) -> dict[str, float]:
+    """CPU milliseconds of the pieces of a step, each alone: encode, update, env step."""
+    config = preset(
+        name,
+        track=args.track,
+        steps=1000,
+        warmup_steps=300,
+        eval_interval=10**9,
+        checkpoint_interval=10**9,
+        log_interval=10**9,
+        device=args.device,
+        torch_threads=args.threads,
+        overlap_env_step=False,
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        trainer = Trainer(config, Path(tmp) / "run", progress=False)
+        trainer.run(until=300)
         batch = trainer.buffer.sample(config.sac.batch_size, trainer.device)
         if name == "sac":
             update_ms = timed(lambda: trainer.learner.update(batch), 100)
         else:
             update_ms = timed(lambda: trainer.learner.update(batch, trainer.step), 100)
-        breakdown = {
+        env = make_env(config, "train")
+        frame, _ = env.reset(seed=0)
+
+        def env_step() -> None:
+            _, _, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
+            if terminated or truncated:
+                env.reset()
+
+        pieces = {
             "encode_ms": timed(lambda: trainer.features.observation(frame), 100),
             "update_ms": update_ms,
-            "env_step_ms": timed(
-                lambda: (
-                    trainer.env.step(np.zeros(2, np.float32))
-                    if not trainer.env.unwrapped._done
-                    else trainer.env.reset()
-                ),
-                100,
-            ),
+            "env_step_ms": timed(env_step, 100),
         }
+        env.close()
         trainer.close()
-    return {
-        "steps_per_s_wall": args.steps / wall,
-        "steps_per_s_cpu": args.steps / cpu,
-        **breakdown,
-    }
+    return pieces
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int, default=2000, help="timed steps per agent")
+    p.add_argument("--steps", type=int, default=2000, help="timed steps per agent and run")
     p.add_argument("--warmup", type=int, default=500, help="untimed random steps first")
+    p.add_argument(
+        "--repeats", type=int, default=3, help="runs of each mode, alternated; the median is reported"
+    )
     p.add_argument("--track", default="thruxton")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.add_argument("--device", default="auto")
     p.add_argument("--agents", nargs="+", default=["sac", "spar_cold"])
     p.add_argument("--out", type=Path, help="also write the figures as JSON")
     args = p.parse_args()
-    results = {}
+    results: dict[str, dict[str, float]] = {}
     print(
         f"torch {torch.__version__}, device {args.device}, {args.threads} thread(s), target "
-        f"{TARGET_STEPS_PER_S:.0f} steps/s"
+        f"{TARGET_STEPS_PER_S:.0f} steps/s, median of {args.repeats} runs of {args.steps} steps"
     )
     for name in args.agents:
-        for overlap in (False, True):
-            r = bench_agent(name, args, overlap)
-            results[f"{name}{'' if overlap else '_serial'}"] = r
-            wall, cpu = r["steps_per_s_wall"], r["steps_per_s_cpu"]
+        pieces = breakdown(name, args)
+        runs: dict[bool, list[dict[str, float]]] = {False: [], True: []}
+        for _ in range(args.repeats):
+            for overlap in (False, True):  # alternated, so that a slow spell of the machine hits both
+                runs[overlap].append(bench_agent(name, args, overlap))
+        for overlap, measured in runs.items():
+            walls = sorted(r["steps_per_s_wall"] for r in measured)
+            wall = float(np.median(walls))
+            cpu = float(np.median([r["steps_per_s_cpu"] for r in measured]))
+            results[f"{name}{'' if overlap else '_serial'}"] = {
+                "steps_per_s_wall": wall,
+                "steps_per_s_wall_runs": walls,
+                "steps_per_s_cpu": cpu,
+                **pieces,
+            }
             mode = "overlapped" if overlap else "serial"
+            spread = "/".join(f"{w:.0f}" for w in walls)
             print(
-                f"{name:>10} {mode:>10}: {wall:6.1f} steps/s wall ({wall / TARGET_STEPS_PER_S:.2f}x target), "
-                f"{cpu:6.1f} steps per process-CPU-second | encode {r['encode_ms']:.2f} ms, "
-                f"update {r['update_ms']:.2f} ms, env step {r['env_step_ms']:.2f} ms"
+                f"{name:>10} {mode:>10}: {wall:6.1f} steps/s wall ({wall / TARGET_STEPS_PER_S:.2f}x target; "
+                f"runs {spread}), {cpu:6.1f} steps per main-process CPU second"
             )
+        print(
+            f"{'':>10} {'alone':>10}:  encode {pieces['encode_ms']:.2f} ms, "
+            f"update {pieces['update_ms']:.2f} ms, env step {pieces['env_step_ms']:.2f} ms (CPU time)"
+        )
     if args.out is not None:
         with atomic_write(args.out, "w") as f:
             json.dump(results, f, indent=2)

@@ -13,12 +13,14 @@ import torch
 
 from hjspar.data import collect, open_dataset
 from hjspar.nn.features import FeatureExtractor, load_vae
+from hjspar.nn.vae import VAE
 from hjspar.pretrain.critic import CriticPretrainConfig, pretrain_critic
 from hjspar.pretrain.simulator_labels import simulator_labels
 from hjspar.pretrain.vae import VAEPretrainConfig, pretrain_vae
 from hjspar.training import ReplayBuffer, TrainConfig, Trainer, preset
+from hjspar.training.env_worker import EnvWorker
 from hjspar.training.plots import plot_run
-from hjspar.training.trainer import EVAL_COLUMNS
+from hjspar.training.trainer import EVAL_COLUMNS, build_train_env
 
 STEPS, CHECKPOINT_AT = 600, 500
 
@@ -102,7 +104,7 @@ def oval_value_path(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Pat
 def test_agent_trains_and_resumes_exactly(
     agent: str, overlap: bool, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
 ) -> None:
-    """Also with the env step in the helper thread (``overlap_env_step``, the default) and without."""
+    """Also with the env step in the worker process (``overlap_env_step``, the default) and without."""
     config = dataclasses.replace(_config(agent, oval_value_path, pretrained), overlap_env_step=overlap)
     rundir = tmp_path / "run"
     trainer = Trainer(config, rundir, progress=False)
@@ -139,7 +141,9 @@ def test_agent_trains_and_resumes_exactly(
 
 def test_new_run_refuses_existing_checkpoint(tmp_path: Path) -> None:
     config = preset("sac", track="oval", steps=20, warmup_steps=10, eval_interval=100, log_interval=10)
-    Trainer(config, tmp_path, progress=False).run()
+    trainer = Trainer(config, tmp_path, progress=False)
+    trainer.run()
+    trainer.close()
     with pytest.raises(ValueError, match="--resume"):
         Trainer(config, tmp_path, progress=False)
     with pytest.raises(ValueError, match="no checkpoint"):
@@ -186,3 +190,39 @@ def test_cli_errors_name_the_problem(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "no run to resume" in capsys.readouterr().err
     assert pretrain_cli.main(["vae", "--data", str(tmp_path / "missing"), "-o", str(tmp_path / "v.pt")]) == 2
     assert "missing" in capsys.readouterr().err
+
+
+def test_env_worker_steps_as_the_env_in_this_process() -> None:
+    """The worker process (overlap_env_step) gives exactly the in-process env's results, and its
+    failures come back as errors naming them."""
+    config = preset("sac", track="oval", steps=100, warmup_steps=10, device="cpu")
+    torch.manual_seed(0)
+    vae = VAE()
+    state = vae.state_dict()
+    local = build_train_env(config, state, vae.latent_dim)
+    worker = EnvWorker(build_train_env, config, state, vae.latent_dim)
+    try:
+        assert worker.track_length == local.track_length
+        (a, _), (b, _) = local.reset(seed=3), worker.reset(seed=3)
+        np.testing.assert_array_equal(a, b)
+        rng = np.random.default_rng(0)
+        for _ in range(30):
+            action = rng.uniform(-1, 1, 2).astype(np.float32)
+            worker.step_async(action)
+            expected, got = local.step(action), worker.step_wait()
+            np.testing.assert_array_equal(got[0], expected[0])
+            assert got[1:4] == expected[1:4]
+            np.testing.assert_array_equal(got[4]["state"], expected[4]["state"])
+        assert worker.rng_state() == local.rng_state()
+        with pytest.raises(RuntimeError, match="step failed in the child process"):
+            worker.step(np.zeros(5, np.float32))
+        worker.step(np.zeros(2, np.float32))  # still serving after an error
+        worker._process.kill()
+        worker._process.wait()
+        with pytest.raises(RuntimeError, match="exited during step"):
+            worker.step(np.zeros(2, np.float32))
+    finally:
+        worker.close()
+        local.close()
+    with pytest.raises(RuntimeError, match="Missing key"):
+        EnvWorker(build_train_env, config, {}, vae.latent_dim)

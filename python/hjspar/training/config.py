@@ -72,10 +72,11 @@ class TrainConfig:
         log_interval: env steps between TensorBoard / console summaries.
         device: ``"auto"`` (CUDA if present), ``"cpu"``, ``"cuda"``, ...
         torch_threads: intra-op threads on the CPU (1 is fastest for these small networks).
-        overlap_env_step: step the simulator and encode its frame in a helper thread while the
-            update runs, so a second core hides their cost. The update's minibatch is then drawn
-            before the step's own transition is stored (a one-transition lag; SAC's updates are
-            otherwise unchanged, and runs stay deterministic and resumable).
+        overlap_env_step: step the simulator and encode its frame in a worker process while the
+            update runs, so a second core hides their cost (``hjspar.training.env_worker``). The
+            update's minibatch is then drawn before the step's own transition is stored (a
+            one-transition lag; SAC's updates are otherwise unchanged, and runs stay
+            deterministic and resumable).
     """
 
     agent: AgentName = "spar"

@@ -15,7 +15,6 @@ state and actions; resuming replays them (the simulator is deterministic) and co
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import dataclasses
 import json
@@ -40,6 +39,7 @@ from hjspar.nn.features import FeatureExtractor, load_vae, select_device
 from hjspar.nn.networks import ACTION_DIM, OBSERVATION_DIM
 from hjspar.nn.vae import VAE
 from hjspar.training.config import TrainConfig
+from hjspar.training.env_worker import EncodedEnv, EnvWorker, StepResult
 from hjspar.training.logger import Progress, ScalarWriter, write_csv
 from hjspar.training.replay import Batch, ReplayBuffer
 
@@ -77,7 +77,7 @@ EPISODE_COLUMNS = (
     "termination",
 )
 
-__all__ = ["Trainer", "f1_scores", "make_env"]
+__all__ = ["Trainer", "build_train_env", "f1_scores", "make_env"]
 
 
 def f1_scores(predicted: np.ndarray, actual: np.ndarray) -> dict[str, float]:
@@ -109,6 +109,20 @@ def make_env(config: TrainConfig, mode: str, value: Any = None) -> Any:
 
         return SafetyShield(env, value, margin=config.margin)
     return env
+
+
+def build_train_env(config: TrainConfig, vae_state: dict[str, torch.Tensor], latent_dim: int) -> EncodedEnv:
+    """The training env and its frozen encoder from plain data: what the env worker process runs."""
+    torch.set_num_threads(config.torch_threads)
+    value = None
+    if config.agent == "safesac" and config.value is not None:
+        from hjspar.track_value import load_track_value
+
+        value = load_track_value(config.value)
+    vae = VAE(latent_dim)
+    vae.load_state_dict(vae_state)
+    device = select_device(config.device)
+    return EncodedEnv(make_env(config, "train", value), FeatureExtractor(vae, device))
 
 
 @dataclasses.dataclass
@@ -149,9 +163,20 @@ class Trainer:
         torch.set_num_threads(config.torch_threads)
         self.device = select_device(config.device)
         self.value = self._load_value()
-        self.env = make_env(config, "train", self.value)
         self.eval_env = make_env(config, "eval", self.value)
         self.features = FeatureExtractor(self._load_encoder(), self.device)
+        self.env = self._make_train_env()
+        try:
+            self._init_state(resume)
+        except BaseException:
+            self.env.close()
+            raise
+        self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
+        self.progress_enabled = progress
+
+    def _init_state(self, resume: bool) -> None:
+        config = self.config
+        torch.manual_seed(config.seed)  # the networks' initial weights (a resume loads its own)
         self.learner = self._make_learner()
         self.buffer = ReplayBuffer(config.buffer_size, OBSERVATION_DIM, ACTION_DIM, seed=config.seed)
         self.rng = np.random.default_rng(config.seed)
@@ -163,21 +188,13 @@ class Trainer:
         self.action_log: list[np.ndarray] | None = None  # set to a list to record env actions (tests)
         self._f1_pairs: list[tuple[float, float]] = []
         self._stop_requested = False
-        self._helper = (
-            concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="hjspar-env")
-            if config.overlap_env_step
-            else None
-        )
         if resume:
             self.episode = self._restore()
         else:
-            torch.manual_seed(config.seed)
             self.rundir.mkdir(parents=True, exist_ok=True)
             with atomic_write(self.rundir / "config.json", "w") as f:
                 json.dump(config.to_dict(), f, indent=2)
             self.episode = self._start_episode({"seed": config.seed})
-        self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
-        self.progress_enabled = progress
 
     # --- setup ----------------------------------------------------------------------------------
 
@@ -196,6 +213,14 @@ class Trainer:
             torch.manual_seed(self.config.seed)
             return VAE()
 
+    def _make_train_env(self) -> EncodedEnv | EnvWorker:
+        """In a worker process when the env step overlaps the update, else in this one."""
+        if not self.config.overlap_env_step:
+            return EncodedEnv(make_env(self.config, "train", self.value), self.features)
+        vae = self.features.vae
+        state = {k: v.detach().cpu() for k, v in vae.state_dict().items()}
+        return EnvWorker(build_train_env, self.config, state, vae.latent_dim)
+
     def _make_learner(self) -> SAC | SPAR:
         cfg = self.config
         if cfg.agent != "spar":
@@ -207,25 +232,25 @@ class Trainer:
 
     # --- episodes -------------------------------------------------------------------------------
 
-    def _reset_env(self, reset_kwargs: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    def _reset_env(self, reset_kwargs: dict[str, Any]) -> tuple[np.ndarray, dict[str, Any]]:
+        """(observation vector, info) of a reset drawn as ``reset_kwargs`` says."""
         if "seed" in reset_kwargs:
             return self.env.reset(seed=int(reset_kwargs["seed"]))
-        self.env.unwrapped.np_random.bit_generator.state = reset_kwargs["rng_state"]
-        return self.env.reset()
+        return self.env.reset(rng_state=reset_kwargs["rng_state"])
 
     def _start_episode(self, reset_kwargs: dict[str, Any]) -> Episode:
         obs, info = self._reset_env(reset_kwargs)
         return Episode(
             reset_kwargs=reset_kwargs,
             env_actions=[],
-            obs=self.features.observation(obs),
+            obs=obs,
             l=float(info["lx"]),
             speed=float(info["speed"]),
             state=np.asarray(info["state"], np.float64),
         )
 
     def _next_reset_kwargs(self) -> dict[str, Any]:
-        return {"rng_state": self.env.unwrapped.np_random.bit_generator.state}
+        return {"rng_state": self.env.rng_state()}
 
     # --- one step -------------------------------------------------------------------------------
 
@@ -242,12 +267,6 @@ class Trainer:
             return action, applied, intervened, value
         return action, action, False, math.nan
 
-    def _env_step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """The env's step with the next frame encoded: (next observation vector, reward,
-        terminated, truncated, info). Touches only the env and the frozen encoder."""
-        next_obs, reward, terminated, truncated, info = self.env.step(action)
-        return self.features.observation(next_obs), float(reward), terminated, truncated, info
-
     def _update(self, batch: Batch) -> None:
         if isinstance(self.learner, SPAR):
             self.last_losses = self.learner.update(batch, self.step + 1)
@@ -260,14 +279,16 @@ class Trainer:
         if self.action_log is not None:
             self.action_log.append(env_action.copy())
         learns = self.step >= cfg.warmup_steps
-        if learns and self._helper is not None:
-            # the simulator (GIL released) and the VAE run on the second core during the update
+        result: StepResult
+        if learns and cfg.overlap_env_step:
+            # the env worker steps the simulator and encodes the frame on the other core meanwhile
             batch = self.buffer.sample(cfg.sac.batch_size, self.device)
-            stepping = self._helper.submit(self._env_step, env_action)
+            self.env.step_async(env_action)
             self._update(batch)
-            next_vec, reward, terminated, truncated, info = stepping.result()
+            result = self.env.step_wait()
         else:
-            next_vec, reward, terminated, truncated, info = self._env_step(env_action)
+            result = self.env.step(env_action)
+        next_vec, reward, terminated, truncated, info = result
         applied = np.asarray(info.get("applied_action", env_action), np.float32)
         intervened = bool(info.get("intervened", intervened))
         row = self.buffer.add(
@@ -283,7 +304,7 @@ class Trainer:
         ep.obs, ep.l, ep.speed, ep.state = next_vec, float(info["lx"]), float(info["speed"]), state
         ep.previous_row, ep.reward, ep.length = row, ep.reward + reward, ep.length + 1
         ep.interventions += int(intervened)
-        if learns and self._helper is None:
+        if learns and not cfg.overlap_env_step:
             self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
         self.step += 1
         if terminated or truncated:
@@ -301,7 +322,7 @@ class Trainer:
         self.totals["violations"] += int(violation)
         self.totals["distance_m"] += ep.distance_m
         self.totals["episodes"] += 1
-        ecp = 100.0 * float(info["progress_m"]) / float(self.env.unwrapped.track_length)
+        ecp = 100.0 * float(info["progress_m"]) / self.env.track_length
         row = {
             "step": self.step,
             "return": ep.reward,
@@ -463,9 +484,7 @@ class Trainer:
         return self.step > 0 and self.step % self.config.eval_interval == 0 and not done
 
     def close(self) -> None:
-        """Closes the logs, the envs and the helper thread."""
-        if self._helper is not None:
-            self._helper.shutdown()
+        """Closes the logs and the envs (and so the env worker process)."""
         self.writer.close()
         self.env.close()
         self.eval_env.close()
@@ -534,9 +553,7 @@ class Trainer:
         if not np.allclose(reached, saved["state"], atol=1e-6):
             raise ValueError(f"resume: replay reached {reached}, the checkpoint recorded {saved['state']}")
         fields = {k: v for k, v in saved.items() if k not in ("env_actions", "obs")}
-        episode = Episode(
-            env_actions=[a for a in saved["env_actions"]], obs=self.features.observation(obs), **fields
-        )
+        episode = Episode(env_actions=[a for a in saved["env_actions"]], obs=obs, **fields)
         if not np.allclose(episode.obs, saved["obs"], atol=1e-5):
             raise ValueError("resume: the re-encoded observation differs from the checkpoint's")
         return episode
