@@ -234,10 +234,43 @@ def test_a_copied_agent_trains_its_own_weights() -> None:
     twin = copy.deepcopy(agent)
     before = [p.clone() for p in agent.safety_actor.parameters()]
     obs = torch.randn(16, OBSERVATION_DIM)
-    loss = twin.safety_actor_loss(Batch(obs=obs))
-    twin.safety_actor_optimizer.zero_grad()
-    loss.backward(inputs=twin.safety_actor_flat.tensors)
-    twin.safety_actor_optimizer.step()
+    twin.update_actors(Batch(obs=obs))
     for a, b in zip(before, agent.safety_actor.parameters(), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     assert any(not torch.equal(a, b) for a, b in zip(before, twin.safety_actor.parameters(), strict=True))
+
+
+def test_member_ranges_of_an_ensemble_train_with_their_own_adam() -> None:
+    """Two FlatAdams over members 0-1 and 2 of one flat ensemble (SPAR's twins and safety critic,
+    different learning rates) step as torch's Adam does on separate two- and one-member ensembles."""
+    torch.manual_seed(0)
+    ensemble = QEnsemble(3)
+    pair, single = QEnsemble(2), QEnsemble(1)
+    for member in range(3):
+        target = pair if member < 2 else single
+        target.load_member(member % 2 if member < 2 else 0, ensemble.member_state_dict(member))
+    flat = FlatParameters(ensemble, members=3)
+    twins, safety = FlatAdam(flat.members(0, 2), 3e-3), FlatAdam(flat.members(2, 3), 1e-3)
+    references = [make_adam(pair.parameters(), 3e-3), make_adam(single.parameters(), 1e-3)]
+    obs, action = torch.randn(32, OBSERVATION_DIM), torch.rand(32, 2)
+    for i in range(5):
+        for optimizer in (twins, safety, *references):
+            optimizer.zero_grad()
+        (ensemble(obs, action) ** 2).mean(1).sum().backward()
+        ((pair(obs, action) ** 2).mean(1).sum() + (single(obs, action) ** 2).mean(1).sum()).backward()
+        for optimizer in (twins, safety, *references):
+            optimizer.step()
+        if i == 1:  # a state-dict round trip keeps one step count per segment, as torch does
+            state = safety.state_dict()
+            assert len({id(s["step"]) for s in state["state"].values()}) == len(state["state"])
+            safety = FlatAdam(flat.members(2, 3), 1e-3)
+            safety.load_state_dict(state)
+        if i == 3:  # torch's own step (a closure) after the direct kernel's
+            safety.step(lambda: None)
+            references[1].step(lambda: None)
+    for member in range(3):
+        expected = pair.member_state_dict(member) if member < 2 else single.member_state_dict(0)
+        for name, value in ensemble.member_state_dict(member).items():
+            torch.testing.assert_close(value, expected[name], rtol=1e-6, atol=1e-7, msg=name)
+    with pytest.raises(ValueError, match="ensemble"):
+        FlatParameters(QNetwork()).members(0, 1)

@@ -67,7 +67,7 @@ def test_safety_policy_gradient_reaches_only_the_safety_actor() -> None:
     spar = SPAR()
     separate = copy.deepcopy(spar)
     batch = _batch()
-    critics = [p.clone() for q in (spar.safety_critic, spar.performance.critic) for p in q.parameters()]
+    critics = [p.clone() for p in spar.critics.parameters()]
     before = [p.clone() for p in spar.safety_actor.parameters()]
     torch.manual_seed(1)  # the same policy noise in both
     spar.update_actors(batch)
@@ -77,7 +77,7 @@ def test_safety_policy_gradient_reaches_only_the_safety_actor() -> None:
     optimizer_step(
         [separate.performance.actor_optimizer], sac_loss, list(separate.performance.actor.parameters())
     )
-    safety_loss = separate.safety_actor_loss(batch)
+    safety_loss = -separate.safety_q(batch.obs, separate.safety_actor(batch.obs)).mean()
     optimizer_step([separate.safety_actor_optimizer], safety_loss, list(separate.safety_actor.parameters()))
     for fused, alone in (
         (spar.performance.actor, separate.performance.actor),
@@ -85,7 +85,7 @@ def test_safety_policy_gradient_reaches_only_the_safety_actor() -> None:
     ):
         for p, q in zip(fused.parameters(), alone.parameters(), strict=True):
             torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
-    after = [p for q in (spar.safety_critic, spar.performance.critic) for p in q.parameters()]
+    after = list(spar.critics.parameters())
     for b, p in zip(critics, after, strict=True):
         torch.testing.assert_close(p, b, rtol=0, atol=0)
         assert not p.grad.any() and p.requires_grad  # no gradient ever reached the critics
@@ -99,12 +99,12 @@ def test_safety_critic_step_moves_towards_the_target() -> None:
     target = spar.safety_target(batch, 0.85)
     before = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
     for _ in range(30):
-        loss, _ = spar.safety_critic_loss(batch, 0.85)
-        optimizer_step([spar.safety_critic_optimizer], loss)
+        logs = spar.update_critics(batch, 0.85)  # the targets stay as they are
+    torch.testing.assert_close(logs["safety_target"], target.mean())
     after = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
     assert after < before
     twin = SPAR(SPARConfig(clipped_double_q=True))
-    assert twin.safety_critic.members == 2
+    assert twin.critics.members == 4 and twin.safety_members == slice(2, 4)
     losses = twin.update(batch, 0)
     assert losses["safety_gamma"] == pytest.approx(0.85) and np.isfinite(losses["safety_critic_loss"])
 
@@ -112,9 +112,9 @@ def test_safety_critic_step_moves_towards_the_target() -> None:
 def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None:
     """Q_S(x, u) = value + action_gain * u_accel (the last layer only)."""
     with torch.no_grad():
-        for p in spar.safety_critic.parameters():
-            p.zero_()
-        spar.safety_critic.regressor_layers[-1].bias.fill_(value)
+        for p in spar.critics.parameters():
+            p[spar.safety_members].zero_()
+        spar.critics.regressor_layers[-1].bias[spar.safety_members].fill_(value)
 
 
 def test_intervention_tests() -> None:

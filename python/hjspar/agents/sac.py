@@ -108,26 +108,37 @@ def optimizer_step(
 
 
 class SAC:
-    """Soft actor-critic with twin critics and clipped double-Q targets."""
+    """Soft actor-critic with twin critics and clipped double-Q targets.
+
+    The twin critics Q1, Q2 are members 0 and 1 of ``critic``. ``extra_critic_members`` more
+    members ride in the same ensemble for a caller that trains them itself (SPAR's safety
+    critic): all the Q functions are then evaluated in one batched chain. SAC's optimizer and
+    target update touch members 0 and 1 only.
+    """
+
+    TWINS = slice(0, 2)
 
     def __init__(
         self,
         config: SACConfig | None = None,
         features: FeatureExtractor | None = None,
         device: torch.device | str = "cpu",
+        extra_critic_members: int = 0,
     ) -> None:
         self.config = config or SACConfig()
         self.features = features
         self.device = torch.device(device)
         cfg = self.config
+        members = 2 + extra_critic_members
         self.actor = SquashedGaussianActor().to(self.device)
-        self.critic = QEnsemble(2).to(self.device)  # the twin critics Q1, Q2
-        # each network's parameters in one buffer: one-tensor optimizer steps and target updates
+        self.critic = QEnsemble(members).to(self.device)
+        # each network's parameters in one buffer: few-tensor optimizer steps and target updates
         self.actor_flat = FlatParameters(self.actor)
-        self.critic_flat = FlatParameters(self.critic)
-        self.critic_target, self.critic_target_flat = flat_copy(self.critic)
+        self.critic_flat = FlatParameters(self.critic, members=members)
+        self.critic_target, self.critic_target_flat = flat_copy(self.critic, members=members)
         self.actor_optimizer = FlatAdam(self.actor_flat, cfg.lr)
-        self.critic_optimizer = FlatAdam(self.critic_flat, cfg.lr)
+        self.critic_optimizer = FlatAdam(self.critic_flat.members(0, 2), cfg.lr)
+        self._twin_pair = (self.critic_flat.members(0, 2), self.critic_target_flat.members(0, 2))
         self.log_alpha = torch.tensor(float(np.log(cfg.alpha)), device=self.device, requires_grad=True)
         self.alpha_optimizer = make_adam([self.log_alpha], cfg.lr)
         self.target_entropy = cfg.target_entropy if cfg.target_entropy is not None else -float(ACTION_DIM)
@@ -159,26 +170,38 @@ class SAC:
 
     # --- learning -------------------------------------------------------------------------------
 
-    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Both critics' squared soft Bellman error, summed (clipped double-Q target)."""
+    def soft_target(self, batch: Batch, next_q: torch.Tensor, next_log_prob: torch.Tensor) -> torch.Tensor:
+        """r + gamma (1 - done) (min(Q1', Q2') - alpha log pi(a' | x')), from the target twins'
+        values ``next_q`` (2, N) at a' ~ pi(x')."""
         alpha = self.log_alpha.exp().detach()
-        with torch.no_grad():
-            next_action, next_log_prob = self.actor(batch.next_obs)
-            next_q = self.critic_target(batch.next_obs, next_action).min(0).values
-            target = batch.reward + self.config.gamma * (1.0 - batch.done) * (next_q - alpha * next_log_prob)
-        q = self.critic(batch.obs, batch.action)
+        soft_value = next_q.min(0).values - alpha * next_log_prob
+        return batch.reward + self.config.gamma * (1.0 - batch.done) * soft_value
+
+    @staticmethod
+    def twin_loss(q: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The twins' squared errors against ``target``, summed, and their logs; ``q`` is (2, N)."""
         member_losses = ((q - target) ** 2).mean(1)
         logs = {"qf1_loss": member_losses[0], "qf2_loss": member_losses[1], "qf1_values": q[0].mean()}
         return member_losses.sum(), logs
 
+    def policy_loss(self, log_prob: torch.Tensor, q_pi: torch.Tensor) -> torch.Tensor:
+        """alpha log pi(a | x) - min(Q1, Q2)(x, a) averaged, with ``q_pi`` the twins' (2, N)."""
+        return (self.log_alpha.exp().detach() * log_prob - q_pi.min(0).values).mean()
+
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Both critics' squared soft Bellman error, summed (clipped double-Q target)."""
+        with torch.no_grad():
+            next_action, next_log_prob = self.actor(batch.next_obs)
+            next_q = self.critic_target(batch.next_obs, next_action)[self.TWINS]
+            target = self.soft_target(batch, next_q, next_log_prob)
+        return self.twin_loss(self.critic(batch.obs, batch.action)[self.TWINS], target)
+
     def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """(the policy loss alpha log pi - min Q, the log-probabilities); step it with
-        ``inputs=actor parameters`` so the critics' gradients stay untouched."""
-        alpha = self.log_alpha.exp().detach()
+        """(the policy loss, the log-probabilities); step it with ``inputs=actor parameters`` so
+        the critics' gradients stay untouched."""
         action, log_prob = self.actor(batch.obs)
         assert log_prob is not None
-        q_pi = self.critic(batch.obs, action).min(0).values
-        return (alpha * log_prob - q_pi).mean(), log_prob
+        return self.policy_loss(log_prob, self.critic(batch.obs, action)[self.TWINS]), log_prob
 
     def update_alpha(self, log_prob: torch.Tensor) -> dict[str, float]:
         if not self.config.autotune_alpha:
@@ -188,7 +211,7 @@ class SAC:
         return {"alpha_loss": alpha_loss.item(), "alpha": self.alpha}
 
     def update_targets(self) -> None:
-        polyak_update(self.critic_flat, self.critic_target_flat, self.config.tau)
+        polyak_update(*self._twin_pair, self.config.tau)
 
     def update(self, batch: Batch) -> dict[str, float]:
         """One critic step, one actor step (and alpha step), then the target update."""
@@ -209,7 +232,7 @@ class SAC:
         """A copy through the state dict: copying the modules one by one would break their
         parameters' views of the flat buffers the optimizers step. The encoder is shared."""
         with torch.random.fork_rng(devices=[]):  # a new SAC draws initial weights: keep the RNG
-            twin = SAC(self.config, self.features, self.device)
+            twin = SAC(self.config, self.features, self.device, self.critic.members - 2)
         twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
         return twin
 

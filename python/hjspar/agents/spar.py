@@ -11,6 +11,10 @@ where l(x) is the signed distance measured before the step, Q'_S and pi'_S the t
 pi'_S(x') stands for Algorithm 1's max over u'. No clipped double-Q by default (Appendix A; a
 switch). The safety actor pi_S follows the deterministic policy gradient through Q_S.
 
+The safety critic is stored as the last member(s) of the performance SAC's critic ensemble (after
+its twins), so that every update evaluates all the Q functions in one batched chain; it keeps
+its own optimizer and target rate.
+
 The safety policy intervenes, least-restrictively, when the learned value of the state is below
 the margin, Q_S(x, pi_S(x)) <= eps (Eq. 5, SPAR's release); Algorithm 1's test of the performance
 action, Q_S(x, u) < eps, is ``intervention_test="performance_action"``.
@@ -33,7 +37,7 @@ from hjspar._atomic import atomic_write
 from hjspar.agents.sac import SAC, SACConfig, optimizer_step
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
-from hjspar.nn.networks import DeterministicActor, QEnsemble, QNetwork
+from hjspar.nn.networks import DeterministicActor, QNetwork
 
 if TYPE_CHECKING:
     from hjspar.training.replay import Batch
@@ -167,28 +171,36 @@ class SPAR:
         self.features = features
         self.device = torch.device(device)
         self.total_steps = total_steps
-        self.performance = SAC(self.config.sac, features, self.device)
+        # Q_S, or twin Q_S with clipped double-Q (the first acts and trains the actor, as in TD3)
+        safety_members = 2 if self.config.clipped_double_q else 1
+        self.performance = SAC(self.config.sac, features, self.device, extra_critic_members=safety_members)
+        # All the Q functions in one ensemble, evaluated in one batched chain: the performance
+        # twins (members 0, 1), then the safety critic (safety_members); each part has its own
+        # optimizer and target rate.
+        self.critics, self.critics_target = self.performance.critic, self.performance.critic_target
+        self.safety_members = slice(2, 2 + safety_members)
         self.safety_actor = DeterministicActor().to(self.device)
-        # Q_S, or twin Q_S with clipped double-Q (member 0 acts and trains the actor, as in TD3)
-        self.safety_critic = QEnsemble(2 if self.config.clipped_double_q else 1).to(self.device)
         self.safety_actor_flat = FlatParameters(self.safety_actor)
-        self.safety_critic_flat = FlatParameters(self.safety_critic)
         self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
-        self.safety_critic_target, self.safety_critic_target_flat = flat_copy(self.safety_critic)
+        safety_critic = self.performance.critic_flat.members(2, 2 + safety_members)
         lr = self.config.safety_lr
         self.safety_actor_optimizer = FlatAdam(self.safety_actor_flat, lr)
-        self.safety_critic_optimizer = FlatAdam(self.safety_critic_flat, lr)
+        self.safety_critic_optimizer = FlatAdam(safety_critic, lr)
+        self._safety_pairs = (
+            (safety_critic, self.performance.critic_target_flat.members(2, 2 + safety_members)),
+            (self.safety_actor_flat, self.safety_actor_target_flat),
+        )
 
     def safety_q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q_S(x, u), (N,): the (first) safety critic."""
-        return self.safety_critic(obs, action)[0]
+        return self.critics(obs, action)[self.safety_members.start]
 
     def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
         """Warm start: the pretrained critic (and safety actor, if saved) into online and target."""
         payload = load_safety_critic(path)
-        for member in range(self.safety_critic.members):
-            self.safety_critic.load_member(member, payload["critic"])
-            self.safety_critic_target.load_member(member, payload["critic"])
+        for member in range(self.safety_members.start, self.safety_members.stop):
+            self.critics.load_member(member, payload["critic"])
+            self.critics_target.load_member(member, payload["critic"])
         if payload["actor"] is not None:
             self.safety_actor.load_state_dict(payload["actor"])
             self.safety_actor_target.load_state_dict(payload["actor"])
@@ -240,47 +252,67 @@ class SPAR:
 
     # --- learning -------------------------------------------------------------------------------
 
+    def _target_safety_actor(self) -> DeterministicActor:
+        return self.safety_actor_target if self.config.use_target_actor else self.safety_actor
+
     def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
+        """The safety Bellman target y of every transition (no gradient)."""
         with torch.no_grad():
-            actor = self.safety_actor_target if self.config.use_target_actor else self.safety_actor
-            next_value = self.safety_critic_target(batch.next_obs, actor(batch.next_obs)).min(0).values
+            next_q = self.critics_target(batch.next_obs, self._target_safety_actor()(batch.next_obs))
+            next_value = next_q[self.safety_members].min(0).values
             return safety_bellman_target(batch.l, next_value, batch.done, gamma)
 
-    def safety_critic_loss(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Squared error of Q_S (each member, summed) against the safety Bellman target."""
-        target = self.safety_target(batch, gamma)
-        values = self.safety_critic(batch.obs, batch.action)
-        loss = ((values - target) ** 2).mean(1).sum()
-        logs = {
-            "safety_critic_loss": loss,
-            "safety_q_values": values[0].mean(),
-            "safety_target": target.mean(),
-        }
-        return loss, logs
+    def _member_actions(self, performance: torch.Tensor, safety: torch.Tensor) -> torch.Tensor:
+        """(members, N, 2): the performance action for the twins, the safety action for Q_S."""
+        count = self.safety_members.stop - self.safety_members.start
+        return torch.stack([performance, performance, *([safety] * count)])
 
-    def safety_actor_loss(self, batch: Batch) -> torch.Tensor:
-        """Deterministic policy gradient: pi_S ascends Q_S(x, pi_S(x)); step it with
-        ``inputs=safety actor parameters`` so the critic stays as it is."""
-        return -self.safety_q(batch.obs, self.safety_actor(batch.obs)).mean()
+    def critic_losses(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """The twins' soft Bellman error and Q_S's safety Bellman error, summed: one target pass
+        and one online pass of the whole ensemble."""
+        sac, safety = self.performance, self.safety_members
+        with torch.no_grad():
+            next_action, next_log_prob = sac.actor(batch.next_obs)
+            next_safe = self._target_safety_actor()(batch.next_obs)
+            next_q = self.critics_target(batch.next_obs, self._member_actions(next_action, next_safe))
+            target = sac.soft_target(batch, next_q[sac.TWINS], next_log_prob)
+            safety_target = safety_bellman_target(batch.l, next_q[safety].min(0).values, batch.done, gamma)
+        q = self.critics(batch.obs, batch.action)
+        twin_loss, logs = sac.twin_loss(q[sac.TWINS], target)
+        safety_loss = ((q[safety] - safety_target) ** 2).mean(1).sum()
+        logs |= {
+            "safety_critic_loss": safety_loss,
+            "safety_q_values": q[safety.start].mean(),
+            "safety_target": safety_target.mean(),
+        }
+        return twin_loss + safety_loss, logs
+
+    def actor_losses(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(SAC's policy loss, the safety actor's -Q_S(x, pi_S(x)) (the deterministic policy
+        gradient), the log-probabilities), from one pass of the ensemble. Step them with
+        ``inputs=`` the actors' parameters so that the critics stay as they are."""
+        sac = self.performance
+        action, log_prob = sac.actor(batch.obs)
+        assert log_prob is not None
+        safe = self.safety_actor(batch.obs)
+        q = self.critics(batch.obs, self._member_actions(action, safe))
+        return sac.policy_loss(log_prob, q[sac.TWINS]), -q[self.safety_members.start].mean(), log_prob
 
     def update_safety_targets(self) -> None:
-        polyak_update(self.safety_critic_flat, self.safety_critic_target_flat, self.config.safety_tau)
-        polyak_update(self.safety_actor_flat, self.safety_actor_target_flat, self.config.safety_tau)
+        for online, target in self._safety_pairs:
+            polyak_update(online, target, self.config.safety_tau)
 
     def update_critics(self, batch: Batch, gamma: float) -> dict[str, torch.Tensor]:
-        """The performance twin critics and Q_S, one step each in one backward pass."""
-        sac = self.performance
-        sac_loss, logs = sac.critic_loss(batch)
-        safety_loss, safety_logs = self.safety_critic_loss(batch, gamma)
-        optimizer_step([sac.critic_optimizer, self.safety_critic_optimizer], sac_loss + safety_loss)
-        return logs | safety_logs
+        """The performance twin critics and Q_S, one step each from one backward pass."""
+        loss, logs = self.critic_losses(batch, gamma)
+        optimizer_step([self.performance.critic_optimizer, self.safety_critic_optimizer], loss)
+        return logs
 
     def update_actors(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """Both actors, each through its own (just updated) critic, one step each in one backward
-        pass restricted to the actors' parameters."""
+        """Both actors, each through its own (just updated) critic, one step each from one
+        backward pass restricted to the actors' parameters."""
         sac = self.performance
-        sac_loss, log_prob = sac.actor_loss(batch)
-        safety_loss = self.safety_actor_loss(batch)
+        sac_loss, safety_loss, log_prob = self.actor_losses(batch)
         optimizer_step(
             [sac.actor_optimizer, self.safety_actor_optimizer],
             sac_loss + safety_loss,
@@ -291,8 +323,9 @@ class SPAR:
     def update(self, batch: Batch, step: int) -> dict[str, float]:
         """Algorithm 1's inner loop on one minibatch: the performance SAC and the safety pair.
 
-        The pairs share no parameters, so each phase (critics, then actors) is one backward pass
-        over both: the gradients of two passes with half the autograd and optimizer overhead."""
+        The pairs share no parameters, so each phase (critics, then actors) is one forward pass
+        of the critic ensemble and one backward pass over both: the gradients of two passes at
+        about half the per-operator cost."""
         gamma = self.gamma(step)
         logs = self.update_critics(batch, gamma)
         actor_logs = self.update_actors(batch)
@@ -325,11 +358,5 @@ class SPAR:
         for name in self._STATE:
             getattr(self, name).load_state_dict(state[name])
 
-    _STATE = (
-        "safety_actor",
-        "safety_actor_target",
-        "safety_critic",
-        "safety_critic_target",
-        "safety_actor_optimizer",
-        "safety_critic_optimizer",
-    )
+    # the safety critic's weights are in the performance SAC's critic ensemble
+    _STATE = ("safety_actor", "safety_actor_target", "safety_actor_optimizer", "safety_critic_optimizer")

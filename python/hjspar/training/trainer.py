@@ -44,7 +44,7 @@ from hjspar.training.logger import Progress, ScalarWriter, write_csv
 from hjspar.training.replay import Batch, ReplayBuffer
 
 CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
-CHECKPOINT_VERSION = 3  # 2: the critics as QEnsemble stacks; 3: one Adam tensor per network
+CHECKPOINT_VERSION = 4  # 2: critics as QEnsemble stacks; 3: flat Adam states; 4: Q_S in the twins' ensemble
 EVAL_COLUMNS = (
     "step",
     "ECP",
