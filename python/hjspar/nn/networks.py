@@ -61,12 +61,29 @@ def mlp(sizes: tuple[int, ...], output_activation: type[nn.Module] | None = None
     return nn.Sequential(*layers)
 
 
+def linear_layers(sequential: nn.Sequential) -> list[nn.Linear]:
+    """The linear layers of an :func:`mlp`, for :func:`relu_chain`."""
+    return [m for m in sequential if isinstance(m, nn.Linear)]
+
+
+def relu_chain(layers: list[nn.Linear], x: torch.Tensor, relu_last: bool = False) -> torch.Tensor:
+    """What the :func:`mlp` of ``layers`` computes, called functionally: on batch-256 CPU updates
+    the module calls of a Sequential cost as much as the small layers' arithmetic."""
+    last = len(layers) - 1
+    for i, layer in enumerate(layers):
+        x = F.linear(x, layer.weight, layer.bias)
+        if i < last or relu_last:
+            x = torch.relu(x)
+    return x
+
+
 class SpeedEncoder(nn.Module):
     """Table 2's speed encoder, 1 -> 8 (ReLU) -> 8, in front of every actor and critic."""
 
     def __init__(self) -> None:
         super().__init__()
         self.net = mlp((1, SPEED_DIM, SPEED_DIM))
+        self._layers = linear_layers(self.net)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         """(N, 33) observation vectors -> (N, 40) features."""
@@ -76,7 +93,7 @@ class SpeedEncoder(nn.Module):
                 f"got {tuple(observation.shape)}"
             )
         latent, speed = observation[:, :LATENT_DIM], observation[:, LATENT_DIM:]
-        return torch.cat([latent, self.net(speed / SPEED_SCALE)], dim=1)
+        return torch.cat([latent, relu_chain(self._layers, speed / SPEED_SCALE)], dim=1)
 
 
 class SquashedGaussianActor(nn.Module):
@@ -88,14 +105,17 @@ class SquashedGaussianActor(nn.Module):
         self.trunk = mlp((FEATURE_DIM, *ACTOR_HIDDEN), output_activation=nn.ReLU)
         self.mu_layer = nn.Linear(ACTOR_HIDDEN[-1], ACTION_DIM)
         self.log_std_layer = nn.Linear(ACTOR_HIDDEN[-1], ACTION_DIM)
+        self._trunk = linear_layers(self.trunk)
 
     def forward(
         self, observation: torch.Tensor, deterministic: bool = False, with_log_prob: bool = True
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(action in [-1, 1]^2, log-probability or None); the mean's tanh if deterministic."""
-        h = self.trunk(self.speed_encoder(observation))
-        mu = self.mu_layer(h)
-        log_std = torch.clamp(self.log_std_layer(h), LOG_STD_MIN, LOG_STD_MAX)
+        h = relu_chain(self._trunk, self.speed_encoder(observation), relu_last=True)
+        mu = F.linear(h, self.mu_layer.weight, self.mu_layer.bias)
+        log_std = torch.clamp(
+            F.linear(h, self.log_std_layer.weight, self.log_std_layer.bias), LOG_STD_MIN, LOG_STD_MAX
+        )
         # the reparametrised sample u = mu + std * noise, written out: torch.distributions' Normal
         # costs more than this arithmetic on a batch of 256
         noise = torch.zeros_like(mu) if deterministic else torch.randn_like(mu)
@@ -117,9 +137,10 @@ class DeterministicActor(nn.Module):
         self.speed_encoder = SpeedEncoder()
         self.trunk = mlp((FEATURE_DIM, *ACTOR_HIDDEN), output_activation=nn.ReLU)
         self.mu_layer = nn.Linear(ACTOR_HIDDEN[-1], ACTION_DIM)
+        self._layers = [*linear_layers(self.trunk), self.mu_layer]
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        return torch.tanh(self.mu_layer(self.trunk(self.speed_encoder(observation))))
+        return torch.tanh(relu_chain(self._layers, self.speed_encoder(observation)))
 
 
 class QNetwork(nn.Module):

@@ -33,20 +33,27 @@ class Batch(dict[str, torch.Tensor]):
 
 
 class ReplayBuffer:
-    """Fixed-capacity ring buffer; ``sample`` draws uniformly with the buffer's own generator."""
+    """Fixed-capacity ring buffer; ``sample`` draws uniformly with the buffer's own generator.
+
+    A transition is one float32 row of a single table, and each field (``obs``, ``reward``, ...)
+    a view of its columns: a minibatch is then one gather and one tensor, not one per field.
+    """
 
     def __init__(self, capacity: int, obs_dim: int, action_dim: int, seed: int = 0) -> None:
         if capacity < 1:
             raise ValueError(f"capacity: expected >= 1, got {capacity}")
         self.capacity, self.obs_dim, self.action_dim = capacity, obs_dim, action_dim
-        self.obs = np.zeros((capacity, obs_dim), np.float32)
-        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
-        self.action = np.zeros((capacity, action_dim), np.float32)
-        self.reward = np.zeros(capacity, np.float32)
-        self.done = np.zeros(capacity, np.float32)
-        self.l = np.zeros(capacity, np.float32)
-        self.l_next = np.zeros(capacity, np.float32)
-        self.intervened = np.zeros(capacity, np.float32)
+        widths = {"obs": obs_dim, "action": action_dim, "next_obs": obs_dim}
+        self._columns: dict[str, slice | int] = {}
+        start = 0
+        for name in FIELDS:
+            width = widths.get(name, 0)  # 0: a scalar field, one column
+            self._columns[name] = slice(start, start + width) if width else start
+            start += max(width, 1)
+        self._table = np.zeros((capacity, start), np.float32)
+        self.obs, self.action, self.reward, self.next_obs, self.done, self.l, self.l_next, self.intervened = (
+            self._table[:, self._columns[name]] for name in FIELDS
+        )
         self.position = 0  # next row to write
         self.size = 0
         self.rng = np.random.default_rng(seed)
@@ -82,7 +89,11 @@ class ReplayBuffer:
         if self.size == 0:
             raise ValueError("sample: the replay buffer is empty")
         idx = self.rng.integers(0, self.size, size=batch_size)
-        return Batch({name: torch.as_tensor(getattr(self, name)[idx], device=device) for name in FIELDS})
+        rows = torch.as_tensor(self._table[idx], device=device)
+        fields = {name: rows[:, column] for name, column in self._columns.items()}
+        for name in ("obs", "action", "next_obs"):  # network inputs: else copied at every use
+            fields[name] = fields[name].contiguous()
+        return Batch(fields)
 
     # --- persistence ---------------------------------------------------------------------------
 
