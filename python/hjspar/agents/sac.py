@@ -129,6 +129,8 @@ class SAC:
         self.features = features
         self.device = torch.device(device)
         cfg = self.config
+        if extra_critic_members < 0:
+            raise ValueError(f"extra_critic_members: expected >= 0, got {extra_critic_members}")
         members = 2 + extra_critic_members
         self.actor = SquashedGaussianActor().to(self.device)
         self.critic = QEnsemble(members).to(self.device)
