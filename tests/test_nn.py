@@ -272,5 +272,11 @@ def test_member_ranges_of_an_ensemble_train_with_their_own_adam() -> None:
         expected = pair.member_state_dict(member) if member < 2 else single.member_state_dict(0)
         for name, value in ensemble.member_state_dict(member).items():
             torch.testing.assert_close(value, expected[name], rtol=1e-6, atol=1e-7, msg=name)
+    target, target_flat = flat_copy(ensemble, members=3)
+    before = [p.clone() for p in target.parameters()]
+    polyak_update(flat.members(2, 3), target_flat.members(2, 3), 1.0)  # member 2 only
+    for b, t, o in zip(before, target.parameters(), ensemble.parameters(), strict=True):
+        torch.testing.assert_close(t[:2], b[:2], rtol=0, atol=0)
+        torch.testing.assert_close(t[2], o[2].detach(), rtol=0, atol=0)
     with pytest.raises(ValueError, match="ensemble"):
         FlatParameters(QNetwork()).members(0, 1)

@@ -34,11 +34,13 @@ class FlatParameters:
     ``.grad`` as views of ``grad``), in ``module.parameters()`` order.
 
     Attributes:
-        data: the parameters, one flat tensor.
-        grad: their gradients, one flat tensor (None without ``with_grad``).
-        tensors: the module's parameters, now views of ``data`` (e.g. ``backward(inputs=...)``).
-        segments: what an optimizer steps, as ``nn.Parameter`` s whose ``.grad`` are views of
-            ``grad``: ``data`` itself, or for a range of members one slice per parameter.
+        data: the parameters, one flat tensor (None for a range of members: see ``segments``).
+        grad: their gradients, one flat tensor (None without ``with_grad``, or for a range).
+        tensors: the module's parameters, now views of ``data`` (e.g. ``backward(inputs=...)``;
+            empty for a range).
+        segments: what an optimizer steps and a target update averages, as ``nn.Parameter`` s
+            whose ``.grad`` are views of ``grad``: ``data`` itself, or for a range of members one
+            slice per parameter.
         member_count: the ensemble's members (``members=``), else None.
     """
 
@@ -59,19 +61,21 @@ class FlatParameters:
         if members is not None and any(p.ndim == 0 or p.shape[0] != members for _, _, p in slots):
             raise ValueError(f"{kind}: every parameter must stack {members} members along dim 0")
         self.member_count = members
-        self.data = torch.cat([p.detach().reshape(-1) for _, _, p in slots])
-        self.grad = torch.zeros_like(self.data) if with_grad else None
+        data = torch.cat([p.detach().reshape(-1) for _, _, p in slots])
+        grad = torch.zeros_like(data) if with_grad else None
         self.tensors: list[nn.Parameter] = []
         offset = 0
         for owner, name, p in slots:
             size = p.numel()
-            view = nn.Parameter(self.data[offset : offset + size].view_as(p), requires_grad=p.requires_grad)
-            if self.grad is not None:
-                view.grad = self.grad[offset : offset + size].view_as(p)
+            view = nn.Parameter(data[offset : offset + size].view_as(p), requires_grad=p.requires_grad)
+            if grad is not None:
+                view.grad = grad[offset : offset + size].view_as(p)
             setattr(owner, name, view)
             self.tensors.append(view)
             offset += size
-        self.segments = [self._segment(self.data, self.grad)]
+        self.data: torch.Tensor | None = data
+        self.grad: torch.Tensor | None = grad
+        self.segments = [self._segment(data, grad)]
 
     @staticmethod
     def _segment(values: torch.Tensor, grad: torch.Tensor | None) -> nn.Parameter:
@@ -92,7 +96,7 @@ class FlatParameters:
         if (start, stop) == (0, self.member_count):
             return self
         part = copy.copy(self)
-        part.tensors, part.member_count = [], stop - start
+        part.data, part.grad, part.tensors, part.member_count = None, None, [], stop - start
         part.segments = [
             self._segment(t.detach()[start:stop], None if t.grad is None else t.grad[start:stop])
             for t in self.tensors
@@ -100,12 +104,11 @@ class FlatParameters:
         return part
 
     def zero_grad(self) -> None:
-        if self.grad is None:
-            return
-        if len(self.segments) == 1:
-            self.segments[0].grad.zero_()
-        else:
-            torch._foreach_zero_([s.grad for s in self.segments])
+        grads = [s.grad for s in self.segments if s.grad is not None]
+        if len(grads) == 1:
+            grads[0].zero_()
+        elif grads:
+            torch._foreach_zero_(grads)
 
 
 class FlatAdam(torch.optim.Adam):
@@ -119,7 +122,7 @@ class FlatAdam(torch.optim.Adam):
     """
 
     def __init__(self, flat: FlatParameters, lr: float) -> None:
-        if flat.grad is None:
+        if any(s.grad is None for s in flat.segments):
             raise ValueError("FlatAdam: the parameters were flattened without gradients")
         self.flat = flat
         self._lists: tuple[list[torch.Tensor], ...] | None = None
@@ -209,8 +212,10 @@ def _direct_kernel(group: dict) -> bool:
 def polyak_update(online: FlatParameters | nn.Module, target: FlatParameters | nn.Module, tau: float) -> None:
     """target <- tau * online + (1 - tau) * target: one lerp per flat segment, else per tensor."""
     if isinstance(online, FlatParameters) and isinstance(target, FlatParameters):
-        if len(online.segments) == 1 and len(target.segments) == 1:
-            target.data.lerp_(online.data, tau)
+        if len(online.segments) != len(target.segments):
+            raise ValueError("polyak_update: online and target are laid out differently")
+        if len(online.segments) == 1:
+            target.segments[0].data.lerp_(online.segments[0].data, tau)
         else:
             torch._foreach_lerp_([s.data for s in target.segments], [s.data for s in online.segments], tau)
         return

@@ -3,13 +3,13 @@
 The trainer never needs a camera frame itself, only its observation vector (frozen VAE mean and
 speed), so the env and the encoder travel together as an :class:`EncodedEnv`.
 
-:class:`EnvWorker` runs one in a child process so that a step and its encode (about 2.5 ms of
-a ~8 ms training step on this machine's CPU) overlap the update (``step_async``, update,
-``step_wait``). A helper *thread* could do the same, and did before: but an update is about
-2,000 short torch calls, each releasing and retaking the GIL, and any Python thread running
-beside it makes them wait. Measured on the 2-core development machine, a thread stepping the env
-slowed the SPAR update from 5.6 ms to 7.3-8.3 ms; the same work in another process, 5 %. A process
-has its own interpreter, so only the core is shared.
+:class:`EnvWorker` runs one in a child process so that a step and its encode (about 2 ms per
+training step on this machine's CPU) overlap the update (``step_async``, update, ``step_wait``).
+A helper *thread* could do the same, and did before: but an update is about 2,000 short torch
+calls, each releasing and retaking the GIL, and any Python thread running beside it makes them
+wait. Measured on the 2-core development machine, a thread stepping the env slowed the SPAR update
+from 5.6 ms to 7.3-8.3 ms; the same work in another process, 5 %. A process has its own
+interpreter, so only the core is shared.
 
 The child is a fresh interpreter (forking a process that has run OpenMP or torch threads is
 unsafe) that imports only hjspar, not the caller's script, and talks over its stdin and stdout
@@ -98,8 +98,12 @@ class EnvWorker:
         )
         self._waiting = False
         self._finalizer = weakref.finalize(self, _shutdown, self._process)
-        self._send("start", (factory, args))
-        self.track_length = float(self._receive("start"))
+        try:
+            self._send("start", (factory, args))
+            self.track_length = float(self._receive("start"))
+        except BaseException:
+            self.close()
+            raise
 
     def reset(
         self, seed: int | None = None, rng_state: dict[str, Any] | None = None
