@@ -226,3 +226,16 @@ def test_env_worker_steps_as_the_env_in_this_process() -> None:
         local.close()
     with pytest.raises(RuntimeError, match="Missing key"):
         EnvWorker(build_train_env, config, {}, vae.latent_dim)
+
+
+def test_the_seed_sets_the_initial_weights(tmp_path: Path) -> None:
+    def initial_weights(seed: int, name: str) -> torch.Tensor:
+        config = preset("sac", track="oval", steps=10, warmup_steps=5, seed=seed, overlap_env_step=False)
+        trainer = Trainer(config, tmp_path / name, progress=False)
+        weights = trainer.learner.actor_flat.data.clone()
+        trainer.close()
+        return weights
+
+    torch.rand(3)  # whatever the process drew before
+    first, again, other = initial_weights(0, "a"), initial_weights(0, "b"), initial_weights(1, "c")
+    assert torch.equal(first, again) and not torch.equal(first, other)
