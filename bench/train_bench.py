@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
-from hjspar.training import Trainer, preset
+from hjspar.training import TrainConfig, Trainer, preset
 from hjspar.training.trainer import make_env
 
 TARGET_STEPS_PER_S = 150.0
@@ -43,13 +43,13 @@ def timed(fn, repeats: int) -> float:
     return (time.process_time() - start) / repeats * 1e3
 
 
-def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str, float]:
-    total = args.warmup + args.steps
-    config = preset(
+def bench_config(name: str, args: argparse.Namespace, steps: int, warmup: int, overlap: bool) -> TrainConfig:
+    """The agent's preset with evaluation, checkpoints and logs pushed out of the timed steps."""
+    return preset(
         name,
         track=args.track,
-        steps=total,
-        warmup_steps=args.warmup,
+        steps=steps,
+        warmup_steps=warmup,
         eval_interval=10**9,
         checkpoint_interval=10**9,
         log_interval=10**9,
@@ -57,6 +57,10 @@ def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str,
         torch_threads=args.threads,
         overlap_env_step=overlap,
     )
+
+
+def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str, float]:
+    config = bench_config(name, args, args.warmup + args.steps, args.warmup, overlap)
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(config, Path(tmp) / "run", progress=False)
         trainer.run(until=args.warmup)
@@ -69,18 +73,7 @@ def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str,
 
 def breakdown(name: str, args: argparse.Namespace) -> dict[str, float]:
     """CPU milliseconds of the pieces of a step, each alone: encode, update, env step."""
-    config = preset(
-        name,
-        track=args.track,
-        steps=1000,
-        warmup_steps=300,
-        eval_interval=10**9,
-        checkpoint_interval=10**9,
-        log_interval=10**9,
-        device=args.device,
-        torch_threads=args.threads,
-        overlap_env_step=False,
-    )
+    config = bench_config(name, args, steps=1000, warmup=300, overlap=False)
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(config, Path(tmp) / "run", progress=False)
         trainer.run(until=300)

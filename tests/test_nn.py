@@ -280,3 +280,9 @@ def test_member_ranges_of_an_ensemble_train_with_their_own_adam() -> None:
         torch.testing.assert_close(t[2], o[2].detach(), rtol=0, atol=0)
     with pytest.raises(ValueError, match="ensemble"):
         FlatParameters(QNetwork()).members(0, 1)
+    with pytest.raises(ValueError, match="0 <= start < stop <= 3"):
+        flat.members(2, 2)
+    with pytest.raises(ValueError, match="stack 3 members"):
+        FlatParameters(QEnsemble(2), members=3)
+    with pytest.raises(ValueError, match="mixed dtype"):
+        FlatParameters(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2).double()))

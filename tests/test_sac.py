@@ -40,6 +40,8 @@ def test_config_validation() -> None:
         SACConfig(gamma=1.0)
     with pytest.raises(ValueError, match="lr"):
         SACConfig(lr=-1.0)
+    with pytest.raises(ValueError, match="extra_critic_members"):
+        SAC(extra_critic_members=-1)
 
 
 def test_critic_learns_terminal_reward_and_alpha_tunes() -> None:

@@ -51,8 +51,11 @@ class ReplayBuffer:
             self._columns[name] = slice(start, start + width) if width else start
             start += max(width, 1)
         self._table = np.zeros((capacity, start), np.float32)
-        self.obs, self.action, self.reward, self.next_obs, self.done, self.l, self.l_next, self.intervened = (
-            self._table[:, self._columns[name]] for name in FIELDS
+        self.obs, self.action, self.next_obs = (
+            self._table[:, self._columns[n]] for n in ("obs", "action", "next_obs")
+        )
+        self.reward, self.done, self.l, self.l_next, self.intervened = (
+            self._table[:, self._columns[n]] for n in ("reward", "done", "l", "l_next", "intervened")
         )
         self.position = 0  # next row to write
         self.size = 0
