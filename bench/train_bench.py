@@ -50,6 +50,7 @@ def bench_config(name: str, args: argparse.Namespace, steps: int, warmup: int, o
         track=args.track,
         steps=steps,
         warmup_steps=warmup,
+        random_steps=warmup,  # the timed steps are the learner's own (SPAR's release waits 5,000)
         eval_interval=10**9,
         checkpoint_interval=10**9,
         log_interval=10**9,
@@ -78,10 +79,7 @@ def breakdown(name: str, args: argparse.Namespace) -> dict[str, float]:
         trainer = Trainer(config, Path(tmp) / "run", progress=False)
         trainer.run(until=300)
         batch = trainer.buffer.sample(config.sac.batch_size, trainer.device)
-        if name == "sac":
-            update_ms = timed(lambda: trainer.learner.update(batch), 100)
-        else:
-            update_ms = timed(lambda: trainer.learner.update(batch, trainer.step), 100)
+        update_ms = timed(lambda: trainer.learner.update(batch, trainer.step), 100)
         env = make_env(config, "train")
         frame, _ = env.reset(seed=0)
 

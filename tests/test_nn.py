@@ -10,12 +10,13 @@ import pytest
 import torch
 
 from hjspar.agents import SPAR
-from hjspar.agents.sac import make_adam
+from hjspar.agents.sac import make_adam, optimizer_step
 from hjspar.nn import (
     FEATURE_DIM,
     OBSERVATION_DIM,
     VAE,
     DeterministicActor,
+    DuelingQNetwork,
     FeatureExtractor,
     QEnsemble,
     QNetwork,
@@ -194,8 +195,8 @@ def test_flat_parameters_are_views_of_one_buffer() -> None:
 
 
 def test_flat_adam_steps_as_torch_adam_does() -> None:
-    """FlatAdam (its direct fused kernel after the first step) against torch's Adam, per tensor,
-    over steps and a state-dict round trip."""
+    """FlatAdam (torch's Adam on one flat tensor) against torch's Adam per tensor, over steps and
+    a state-dict round trip."""
     torch.manual_seed(0)
     module = SquashedGaussianActor()
     reference = copy.deepcopy(module)
@@ -234,55 +235,38 @@ def test_a_copied_agent_trains_its_own_weights() -> None:
     twin = copy.deepcopy(agent)
     before = [p.clone() for p in agent.safety_actor.parameters()]
     obs = torch.randn(16, OBSERVATION_DIM)
-    twin.update_actors(Batch(obs=obs))
+    loss = twin.safety_actor_loss(Batch(obs=obs))
+    optimizer_step([twin.safety_actor_optimizer], loss, inputs=twin.safety_actor_flat.tensors)
     for a, b in zip(before, agent.safety_actor.parameters(), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     assert any(not torch.equal(a, b) for a, b in zip(before, twin.safety_actor.parameters(), strict=True))
 
 
-def test_member_ranges_of_an_ensemble_train_with_their_own_adam() -> None:
-    """Two FlatAdams over members 0-1 and 2 of one flat ensemble (SPAR's twins and safety critic,
-    different learning rates) step as torch's Adam does on separate two- and one-member ensembles."""
-    torch.manual_seed(0)
-    ensemble = QEnsemble(3)
-    pair, single = QEnsemble(2), QEnsemble(1)
-    for member in range(3):
-        target = pair if member < 2 else single
-        target.load_member(member % 2 if member < 2 else 0, ensemble.member_state_dict(member))
-    flat = FlatParameters(ensemble, members=3)
-    twins, safety = FlatAdam(flat.members(0, 2), 3e-3), FlatAdam(flat.members(2, 3), 1e-3)
-    references = [make_adam(pair.parameters(), 3e-3), make_adam(single.parameters(), 1e-3)]
-    obs, action = torch.randn(32, OBSERVATION_DIM), torch.rand(32, 2)
-    for i in range(5):
-        for optimizer in (twins, safety, *references):
-            optimizer.zero_grad()
-        (ensemble(obs, action) ** 2).mean(1).sum().backward()
-        ((pair(obs, action) ** 2).mean(1).sum() + (single(obs, action) ** 2).mean(1).sum()).backward()
-        for optimizer in (twins, safety, *references):
-            optimizer.step()
-        if i == 1:  # a state-dict round trip keeps one step count per segment, as torch does
-            state = safety.state_dict()
-            assert len({id(s["step"]) for s in state["state"].values()}) == len(state["state"])
-            safety = FlatAdam(flat.members(2, 3), 1e-3)
-            safety.load_state_dict(state)
-        if i == 3:  # torch's own step (a closure) after the direct kernel's
-            safety.step(lambda: None)
-            references[1].step(lambda: None)
-    for member in range(3):
-        expected = pair.member_state_dict(member) if member < 2 else single.member_state_dict(0)
-        for name, value in ensemble.member_state_dict(member).items():
-            torch.testing.assert_close(value, expected[name], rtol=1e-6, atol=1e-7, msg=name)
-    target, target_flat = flat_copy(ensemble, members=3)
-    before = [p.clone() for p in target.parameters()]
-    polyak_update(flat.members(2, 3), target_flat.members(2, 3), 1.0)  # member 2 only
-    for b, t, o in zip(before, target.parameters(), ensemble.parameters(), strict=True):
-        torch.testing.assert_close(t[:2], b[:2], rtol=0, atol=0)
-        torch.testing.assert_close(t[2], o[2].detach(), rtol=0, atol=0)
-    with pytest.raises(ValueError, match="ensemble"):
-        FlatParameters(QNetwork()).members(0, 1)
-    with pytest.raises(ValueError, match="0 <= start < stop <= 3"):
-        flat.members(2, 2)
-    with pytest.raises(ValueError, match="stack 3 members"):
-        FlatParameters(QEnsemble(2), members=3)
+def test_flat_parameters_refuse_what_cannot_be_one_buffer() -> None:
     with pytest.raises(ValueError, match="mixed dtype"):
         FlatParameters(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2).double()))
+    with pytest.raises(ValueError, match="no parameters"):
+        FlatParameters(torch.nn.ReLU())
+    tied = torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2))
+    tied[1].weight = tied[0].weight
+    with pytest.raises(ValueError, match="shared"):
+        FlatParameters(tied)
+
+
+def test_the_dueling_critic_is_value_plus_advantage() -> None:
+    """Q_S(x, u) = V_S(x) + A_S(x, u): V does not depend on the action, and both heads are
+    Table 2 regressors behind one speed encoder."""
+    torch.manual_seed(0)
+    critic = DuelingQNetwork()
+    obs = torch.randn(11, OBSERVATION_DIM)
+    a, b = torch.rand(11, 2) * 2 - 1, torch.rand(11, 2) * 2 - 1
+    value, advantage = critic.value_and_advantage(obs, a)
+    torch.testing.assert_close(critic(obs, a), value + advantage)
+    torch.testing.assert_close(critic.value(obs), value)
+    torch.testing.assert_close(critic(obs, a) - critic(obs, b), advantage - critic.advantage(obs, b))
+    assert not torch.allclose(critic(obs, a), critic(obs, b))  # the action matters through A only
+    assert sum(p.numel() for p in critic.advantage_head.parameters()) == sum(
+        p.numel() for p in QNetwork().regressor.parameters()
+    )
+    with pytest.raises(ValueError, match="action"):
+        critic(obs, torch.zeros(11, 3))

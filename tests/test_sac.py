@@ -20,7 +20,9 @@ def test_learner_accel_clipped_as_released() -> None:
     torch.manual_seed(0)
     sac = SAC()
     rng = np.random.default_rng(0)
-    actions = np.array([sac.act_features(rng.normal(size=OBSERVATION_DIM)) for _ in range(50)])
+    observations = rng.normal(size=(50, OBSERVATION_DIM)).astype(np.float32)
+    observations[:, -1] = 10.0  # rolling: the anti-stall floor does not apply
+    actions = np.array([sac.act_features(obs) for obs in observations])
     assert actions[:, 1].min() >= LEARNER_ACCEL_MIN and np.abs(actions).max() <= 1
     assert actions.dtype == np.float32
 
@@ -40,8 +42,26 @@ def test_config_validation() -> None:
         SACConfig(gamma=1.0)
     with pytest.raises(ValueError, match="lr"):
         SACConfig(lr=-1.0)
-    with pytest.raises(ValueError, match="extra_critic_members"):
-        SAC(extra_critic_members=-1)
+    with pytest.raises(ValueError, match="anti_stall.accel"):
+        SACConfig(anti_stall_accel=1.5)
+
+
+def test_anti_stall_floors_the_learners_accel_only_when_nearly_stopped() -> None:
+    """The release's rule: below 2 m/s the normalised accel is at least 0.3, whatever the actor
+    says; above it the action passes; speed 0 disables the rule."""
+    torch.manual_seed(0)
+    sac = SAC()
+    with torch.no_grad():  # an actor that always brakes as hard as the clip allows
+        sac.actor.mu_layer.weight.zero_()
+        sac.actor.mu_layer.bias.copy_(torch.tensor([0.0, -5.0]))
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    for speed, expected in ((0.0, 0.3), (1.9, 0.3), (2.0, LEARNER_ACCEL_MIN), (15.0, LEARNER_ACCEL_MIN)):
+        obs[-1] = speed
+        assert sac.act_features(obs, deterministic=True)[1] == pytest.approx(expected), speed
+    off = SAC(SACConfig(anti_stall_speed=0.0))
+    off.actor.load_state_dict(sac.actor.state_dict())
+    obs[-1] = 0.0
+    assert off.act_features(obs, deterministic=True)[1] == pytest.approx(LEARNER_ACCEL_MIN)
 
 
 def test_critic_learns_terminal_reward_and_alpha_tunes() -> None:

@@ -1,8 +1,10 @@
-"""SPAR (Algorithm 1): the safety Bellman target, the gamma schedule, intervention, gradients."""
+"""SPAR (Algorithm 1 as released): the safety Bellman target, the gamma schedule, intervention,
+gradients, the pretrained-file round trip."""
 
 from __future__ import annotations
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +12,8 @@ import torch
 
 from hjspar.agents import SPAR, SPARConfig
 from hjspar.agents.sac import optimizer_step
-from hjspar.agents.spar import safety_bellman_target, safety_gamma
-from hjspar.nn import OBSERVATION_DIM
+from hjspar.agents.spar import load_safety_critic, safety_bellman_target, safety_gamma, save_safety_critic
+from hjspar.nn import OBSERVATION_DIM, DeterministicActor, DuelingQNetwork
 from hjspar.training.config import SAFESAC_PENALTY, SPAR_PENALTY
 from hjspar.training.replay import ReplayBuffer
 
@@ -20,122 +22,176 @@ def _batch(done_every: int = 3, size: int = 64, seed: int = 0):
     rng = np.random.default_rng(seed)
     buffer = ReplayBuffer(size, OBSERVATION_DIM, 2, seed=seed)
     for i in range(size):
+        done = i % done_every == 0
         buffer.add(
             rng.normal(size=OBSERVATION_DIM),
             rng.uniform(-1, 1, 2),
             1.0,
             rng.normal(size=OBSERVATION_DIM),
-            i % done_every == 0,
+            done,
             rng.uniform(-2, 8),
             0.0,
+            failure=done and i % 2 == 0,
         )
     return buffer.sample(size)
 
 
-def test_safety_target_is_l_at_episode_ends_and_never_above_l() -> None:
+def test_safety_target_at_episode_ends_crashes_and_never_above_l() -> None:
     torch.manual_seed(0)
-    l = torch.randn(1000) * 3
+    l = torch.randn(1000) * 3 + 2
     next_value = torch.randn(1000) * 5
     done = (torch.rand(1000) < 0.3).float()
+    failure = done * (torch.rand(1000) < 0.5).float()
     for gamma in (0.0, 0.85, 0.9775, 0.999):
         y = safety_bellman_target(l, next_value, done, gamma)
         torch.testing.assert_close(y[done > 0], l[done > 0])
-        assert torch.all(y <= l + 1e-6)
         expected = (1 - gamma) * l + gamma * torch.minimum(l, next_value)
         torch.testing.assert_close(y[done == 0], expected[done == 0])
+        crash = safety_bellman_target(l, next_value, done, gamma, failure, 0.0)
+        hit = failure > 0
+        torch.testing.assert_close(crash[hit], (1 - gamma) * l[hit] + gamma * torch.clamp(l[hit], max=0.0))
+        torch.testing.assert_close(crash[~hit], y[~hit])  # success, stuck, running: unchanged
+        assert torch.all(y <= l + 1e-6) and torch.all(crash <= l + 1e-6)
     spar = SPAR()
     batch = _batch()
     y = spar.safety_target(batch, 0.9)
-    torch.testing.assert_close(y[batch.done > 0], batch.l[batch.done > 0])
-    assert torch.all(y <= batch.l + 1e-6)
+    ended = (batch.done > 0) & (batch.failure == 0)
+    torch.testing.assert_close(y[ended], batch.l[ended])
+    crashed = batch.failure > 0
+    assert crashed.any()
+    l_crashed = batch.l[crashed]
+    torch.testing.assert_close(y[crashed], 0.1 * l_crashed + 0.9 * torch.clamp(l_crashed, max=0))
+    legacy = SPAR(SPARConfig(failure_value=None))  # y = l(x) at a crash as at any end
+    torch.testing.assert_close(legacy.safety_target(batch, 0.9)[crashed], batch.l[crashed])
 
 
-def test_gamma_schedule_as_released() -> None:
-    assert safety_gamma(0, 250_000) == pytest.approx(0.85)
-    assert safety_gamma(250_000, 250_000) == pytest.approx(1 - 0.15**2)  # 0.9775
-    assert safety_gamma(999, 250_000) == safety_gamma(0, 250_000)  # stepped every 1,000 steps
-    assert safety_gamma(1000, 250_000) == pytest.approx(1 - 0.15 ** (1 + 1 / 250))
-    assert safety_gamma(10**9, 250_000) == pytest.approx(0.9775)  # held after K
-    spar = SPAR(SPARConfig(gamma_schedule="fixed", fixed_gamma=0.95))
-    assert spar.gamma(123_456) == 0.95
+def test_gamma_follows_the_papers_250k_schedule_whatever_the_run_length() -> None:
+    assert safety_gamma(0) == pytest.approx(0.85)
+    assert safety_gamma(250_000) == pytest.approx(1 - 0.15**2)  # 0.9775
+    assert safety_gamma(999) == safety_gamma(0)  # stepped every 1,000 steps
+    assert safety_gamma(1000) == pytest.approx(1 - 0.15 ** (1 + 1 / 250))
+    assert safety_gamma(10**9) == pytest.approx(0.9775)  # held after K
+    short_run = SPAR(total_steps=50_000)
+    assert short_run.gamma(50_000) == pytest.approx(1 - 0.15 ** (1 + 50 / 250))
+    assert short_run.gamma(50_000) == pytest.approx(0.897, abs=5e-4)
+    compressed = SPAR(SPARConfig(gamma_schedule="run_length"), total_steps=50_000)
+    assert compressed.gamma(50_000) == pytest.approx(0.9775)  # the whole rise in 50k steps
+    assert SPAR(SPARConfig(gamma_schedule="fixed", fixed_gamma=0.95)).gamma(123_456) == 0.95
 
 
-def test_safety_policy_gradient_reaches_only_the_safety_actor() -> None:
-    """SPAR steps both actors in one backward pass: it must equal two separate steps (the SAC
-    actor's, then the safety actor's alone), and leave every critic as it was."""
+def test_one_backward_pass_per_phase_equals_separate_steps() -> None:
+    """SPAR steps both actors in one backward pass: it must equal two separate steps (SAC's,
+    then the safety actor's alone), and leave every critic as it was; likewise the critics."""
     torch.manual_seed(0)
     spar = SPAR()
     separate = copy.deepcopy(spar)
     batch = _batch()
-    critics = [p.clone() for p in spar.critics.parameters()]
-    before = [p.clone() for p in spar.safety_actor.parameters()]
     torch.manual_seed(1)  # the same policy noise in both
-    spar.update_actors(batch)
+    spar.update(batch, 1000)
 
     torch.manual_seed(1)
-    sac_loss, _ = separate.performance.actor_loss(batch)
-    optimizer_step(
-        [separate.performance.actor_optimizer], sac_loss, list(separate.performance.actor.parameters())
-    )
-    safety_loss = -separate.safety_q(batch.obs, separate.safety_actor(batch.obs)).mean()
-    optimizer_step([separate.safety_actor_optimizer], safety_loss, list(separate.safety_actor.parameters()))
-    for fused, alone in (
-        (spar.performance.actor, separate.performance.actor),
-        (spar.safety_actor, separate.safety_actor),
-    ):
-        for p, q in zip(fused.parameters(), alone.parameters(), strict=True):
-            torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-7)
-    after = list(spar.critics.parameters())
-    for b, p in zip(critics, after, strict=True):
+    sac = separate.performance
+    twin_loss, _ = sac.critic_loss(batch)
+    optimizer_step([sac.critic_optimizer], twin_loss)
+    safety_loss, _ = separate.safety_critic_loss(batch, separate.gamma(1000))
+    optimizer_step([separate.safety_critic_optimizer], safety_loss)
+    actor_loss, _ = sac.actor_loss(batch)
+    optimizer_step([sac.actor_optimizer], actor_loss, sac.actor_flat.tensors)
+    safety_actor_loss = separate.safety_actor_loss(batch)
+    optimizer_step([separate.safety_actor_optimizer], safety_actor_loss, separate.safety_actor_flat.tensors)
+    for name in ("safety_actor", "safety_critic"):
+        for p, q in zip(getattr(spar, name).parameters(), getattr(separate, name).parameters(), strict=True):
+            torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6, msg=name)
+    for p, q in zip(spar.performance.actor.parameters(), sac.actor.parameters(), strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-5, atol=1e-6)
+
+
+def test_the_safety_actor_loss_moves_only_the_safety_actor_towards_higher_advantage() -> None:
+    """On Q_S(x, u) = u_accel the safety actor learns to accelerate; Q_S gets no gradient."""
+    torch.manual_seed(0)
+    spar = SPAR()
+    _set_critic(spar, 0.0, accel_gain=1.0)
+    batch = _batch()
+    critic = [p.clone() for p in spar.safety_critic.parameters()]
+    with torch.no_grad():
+        start = spar.safety_critic.advantage(batch.obs, spar.safety_actor(batch.obs, deterministic=True)[0])
+    for _ in range(40):
+        loss = spar.safety_actor_loss(batch)
+        optimizer_step([spar.safety_actor_optimizer], loss, spar.safety_actor_flat.tensors)
+    with torch.no_grad():
+        end = spar.safety_critic.advantage(batch.obs, spar.safety_actor(batch.obs, deterministic=True)[0])
+    assert end.mean() > start.mean() + 0.2
+    for b, p in zip(critic, spar.safety_critic.parameters(), strict=True):
         torch.testing.assert_close(p, b, rtol=0, atol=0)
-        assert not p.grad.any() and p.requires_grad  # no gradient ever reached the critics
-    assert any(not torch.equal(b, p) for b, p in zip(before, spar.safety_actor.parameters(), strict=True))
+        assert not p.grad.any()
 
 
 def test_safety_critic_step_moves_towards_the_target() -> None:
     torch.manual_seed(0)
-    spar = SPAR()
-    batch = _batch()
-    target = spar.safety_target(batch, 0.85)
-    before = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
-    for _ in range(30):
-        logs = spar.update_critics(batch, 0.85)  # the targets stay as they are
-    torch.testing.assert_close(logs["safety_target"], target.mean())
-    after = torch.mean((spar.safety_q(batch.obs, batch.action) - target) ** 2).item()
-    assert after < before
-    twin = SPAR(SPARConfig(clipped_double_q=True))
-    assert twin.critics.members == 4 and twin.safety_members == slice(2, 4)
-    losses = twin.update(batch, 0)
-    assert losses["safety_gamma"] == pytest.approx(0.85) and np.isfinite(losses["safety_critic_loss"])
+    for kind in ("squashed_gaussian", "deterministic"):
+        spar = SPAR(SPARConfig(safety_actor=kind))
+        batch = _batch()
+        torch.manual_seed(2)
+        target = spar.safety_target(batch, 0.85)
+        before = torch.mean((spar.safety_critic(batch.obs, batch.action) - target) ** 2).item()
+        for _ in range(30):
+            loss, _ = spar.safety_critic_loss(batch, 0.85)
+            optimizer_step([spar.safety_critic_optimizer], loss)
+        after = torch.mean((spar.safety_critic(batch.obs, batch.action) - target) ** 2).item()
+        assert after < 0.5 * before, kind
+        losses = spar.update(batch, 0)
+        assert losses["safety_gamma"] == pytest.approx(0.85) and np.isfinite(losses["safety_critic_loss"])
+    assert isinstance(SPAR(SPARConfig(safety_actor="deterministic")).safety_actor, DeterministicActor)
+    assert SPAR().safety_actor_target is None  # the release samples u' from the current pi_S
 
 
-def _constant_critic(spar: SPAR, value: float, action_gain: float = 0.0) -> None:
-    """Q_S(x, u) = value + action_gain * u_accel (the last layer only)."""
+def _set_critic(spar: SPAR, value: float, accel_gain: float = 0.0) -> None:
+    """Q_S(x, u) = value + accel_gain * u_accel: V_S a constant, A_S linear in the accel."""
     with torch.no_grad():
-        for p in spar.critics.parameters():
-            p[spar.safety_members].zero_()
-        spar.critics.regressor_layers[-1].bias[spar.safety_members].fill_(value)
+        for p in spar.safety_critic.parameters():
+            p.zero_()
+        spar.safety_critic.value_head[-1].bias.fill_(value)
+        # the advantage head's first layer passes +u_accel and -u_accel through two ReLU units
+        heads = spar.safety_critic.advantage_head
+        first = heads[0]
+        first.weight[0, -1], first.weight[1, -1] = 1.0, -1.0
+        layers = [m for m in heads if isinstance(m, torch.nn.Linear)]
+        for layer in layers[1:-1]:
+            layer.weight[0, 0], layer.weight[1, 1] = 1.0, 1.0
+        layers[-1].weight[0, 0], layers[-1].weight[0, 1] = accel_gain, -accel_gain
 
 
-def test_intervention_tests() -> None:
-    spar = SPAR(SPARConfig(margin=3.0))
+def _set_safety_actor(spar: SPAR, accel: float) -> None:
+    """pi_S's mean action: steer 0, the given accel."""
+    with torch.no_grad():
+        spar.safety_actor.mu_layer.weight.zero_()
+        spar.safety_actor.mu_layer.bias.copy_(torch.tensor([0.0, float(np.arctanh(accel))]))
+
+
+def test_the_two_intervention_tests_differ_on_an_action_dependent_critic() -> None:
+    """Q_S(x, u) = 3.2 + u_accel. pi_S brakes (accel -0.5: Q_S = 2.7 <= 3, the release's test
+    intervenes); the performance action accelerates (accel 0.5: Q_S = 3.7 >= 3, Algorithm 1's
+    test lets it pass). With pi_S accelerating it is the other way round."""
     obs = np.zeros(OBSERVATION_DIM, np.float32)
-    obs[-1] = 10.0  # rolling at 10 m/s: above the creep speed
-    action = np.array([0.5, 0.5], np.float32)
-    _constant_critic(spar, 5.0)
-    applied, intervened, value = spar.decide(obs, action)
-    assert not intervened and value == pytest.approx(5.0)
-    np.testing.assert_array_equal(applied, action)
-    _constant_critic(spar, 3.0)  # Q_S(x, pi_S(x)) <= eps intervenes, at equality too
-    applied, intervened, _ = spar.decide(obs, action)
-    assert intervened
-    _, safe = spar.safety_value(obs)
-    np.testing.assert_allclose(applied, safe)
-    algorithm1 = SPAR(SPARConfig(margin=3.0, intervention_test="performance_action"))
-    _constant_critic(algorithm1, 3.0)  # Algorithm 1's strict Q_S(x, u) < eps does not
-    assert not algorithm1.decide(obs, action)[1]
-    _constant_critic(algorithm1, 2.9)
-    assert algorithm1.decide(obs, action)[1]
+    obs[-1] = 10.0  # rolling at 10 m/s: above the anti-stall speed
+    performance = np.array([0.1, 0.5], np.float32)
+    release, algorithm1 = (
+        SPAR(SPARConfig(margin=3.0)),
+        SPAR(SPARConfig(margin=3.0, intervention_test="performance_action")),
+    )
+    for spar in (release, algorithm1):
+        _set_critic(spar, 3.2, accel_gain=1.0)
+        _set_safety_actor(spar, -0.5)
+    decision = release.decide(obs, performance, 10_000, deterministic=True)
+    assert decision.intervened and decision.value == pytest.approx(2.7, abs=1e-5)
+    np.testing.assert_allclose(decision.action, [0.0, -0.5], atol=1e-6)
+    assert not algorithm1.decide(obs, performance, 10_000, deterministic=True).intervened
+    np.testing.assert_array_equal(algorithm1.decide(obs, performance, 10_000).action, performance)
+    braking = np.array([0.1, -0.5], np.float32)  # Q_S = 2.7 < 3
+    assert algorithm1.decide(obs, braking, 10_000, deterministic=True).intervened
+    for spar in (release, algorithm1):
+        _set_safety_actor(spar, 0.5)
+    assert not release.decide(obs, braking, 10_000, deterministic=True).intervened  # Q_S(pi_S) = 3.7
     with pytest.raises(ValueError, match="intervention_test"):
         SPARConfig(intervention_test="always")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="margin: expected a finite"):
@@ -145,13 +201,32 @@ def test_intervention_tests() -> None:
 def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:
     obs = np.zeros(OBSERVATION_DIM, np.float32)  # speed 0
     action = np.array([0.5, 0.5], np.float32)
-    for creep_speed, expected_min in ((2.0, 0.3), (0.0, -1.0)):
-        spar = SPAR(SPARConfig(margin=3.0, creep_speed=creep_speed, creep_accel=0.3))
-        _constant_critic(spar, 1.0)
-        applied, intervened, _ = spar.decide(obs, action)
-        _, safe = spar.safety_value(obs)
-        assert intervened and applied[0] == pytest.approx(safe[0])  # the safety actor's steering
-        assert applied[1] == pytest.approx(max(float(safe[1]), expected_min))
+    for anti_stall_speed, expected in ((2.0, 0.3), (0.0, -0.5)):
+        config = SPARConfig(margin=3.0)
+        config.sac.anti_stall_speed = anti_stall_speed
+        spar = SPAR(config)
+        _set_critic(spar, 1.0)
+        _set_safety_actor(spar, -0.5)
+        decision = spar.decide(obs, action, 10_000, deterministic=True)
+        assert decision.intervened and decision.action[0] == pytest.approx(0.0, abs=1e-6)
+        assert decision.action[1] == pytest.approx(expected, abs=1e-6)
+
+
+def test_interventions_apply_the_mean_safety_action_unless_sampling_is_asked() -> None:
+    """Algorithm 1's u = pi_S(x) by default; with ``sample_safety_action`` training draws from
+    pi_S (its exploration) and evaluation still applies the mean."""
+    torch.manual_seed(0)
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0
+    offered = np.zeros(2, np.float32)
+    plain, sampling = SPAR(SPARConfig(margin=3.0)), SPAR(SPARConfig(margin=3.0, sample_safety_action=True))
+    sampling.load_state_dict(plain.state_dict())
+    for spar in (plain, sampling):
+        _set_critic(spar, 1.0)
+    mean = plain.safety_value(obs)[1]
+    assert {tuple(plain.decide(obs, offered, 0).action) for _ in range(5)} == {tuple(mean)}
+    assert len({tuple(sampling.decide(obs, offered, 0).action) for _ in range(5)}) == 5
+    np.testing.assert_array_equal(sampling.decide(obs, offered, 0, deterministic=True).action, mean)
 
 
 def test_penalties_before_an_intervention() -> None:
@@ -161,12 +236,40 @@ def test_penalties_before_an_intervention() -> None:
 
 def test_checkpoint_state_round_trip() -> None:
     torch.manual_seed(0)
-    spar = SPAR()
-    spar.update(_batch(), 10)
-    other = SPAR()
-    other.load_state_dict(spar.state_dict())
-    obs = np.random.default_rng(1).normal(size=OBSERVATION_DIM).astype(np.float32)
-    assert other.safety_value(obs)[0] == pytest.approx(spar.safety_value(obs)[0])
-    np.testing.assert_allclose(
-        other.performance.act_features(obs, True), spar.performance.act_features(obs, True)
-    )
+    for kind in ("squashed_gaussian", "deterministic"):
+        spar = SPAR(SPARConfig(safety_actor=kind))
+        spar.update(_batch(), 10)
+        other = SPAR(SPARConfig(safety_actor=kind))
+        other.load_state_dict(spar.state_dict())
+        obs = np.random.default_rng(1).normal(size=OBSERVATION_DIM).astype(np.float32)
+        assert other.safety_value(obs)[0] == pytest.approx(spar.safety_value(obs)[0])
+        np.testing.assert_allclose(other.act_features(obs, True), spar.act_features(obs, True))
+
+
+def test_pretrained_file_round_trip_and_refusals(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    source = SPAR()
+    path = save_safety_critic(source.safety_critic, source.safety_actor, tmp_path / "critic.pt", {"n": 1})
+    assert load_safety_critic(path)["actor_kind"] == "squashed_gaussian"
+    warm = SPAR()
+    assert warm.load_pretrained(path) == {"n": 1}
+    obs = torch.randn(5, OBSERVATION_DIM)
+    for critic in (warm.safety_critic, warm.safety_critic_target):
+        torch.testing.assert_close(critic.value(obs), source.safety_critic.value(obs))
+    np.testing.assert_allclose(warm.safety_value(obs[0].numpy())[1], source.safety_value(obs[0].numpy())[1])
+    critic_only = SPAR(SPARConfig(pretrained_actor=False))
+    critic_only.load_pretrained(path)  # the release: the critic only, pi_S from scratch
+    assert not torch.allclose(critic_only.safety_actor.mu_layer.weight, source.safety_actor.mu_layer.weight)
+    deterministic = SPAR(SPARConfig(safety_actor="deterministic"))
+    deterministic.load_pretrained(path)  # another kind of actor: the critic only
+    with pytest.raises(TypeError, match="actor"):
+        save_safety_critic(DuelingQNetwork(), torch.nn.Linear(2, 2), tmp_path / "bad.pt", {})
+    old = tmp_path / "old.pt"
+    torch.save({"format": "hjspar.safety_critic", "version": 1, "critic": {}}, old)
+    with pytest.raises(ValueError, match="version 1"):
+        SPAR().load_pretrained(old)
+    broken = tmp_path / "broken.pt"
+    empty = {"critic": {}, "actor": None, "actor_kind": None, "info": {}}
+    torch.save({"format": "hjspar.safety_critic", "version": 2, **empty}, broken)
+    with pytest.raises(ValueError, match="do not fit"):
+        SPAR().load_pretrained(broken)

@@ -75,6 +75,7 @@ def _config(agent: str, oval_value_path: Path, pretrained: tuple[Path, Path]) ->
         track="oval",
         steps=STEPS,
         warmup_steps=200,
+        random_steps=200,
         eval_interval=300,
         eval_max_steps=200,
         log_interval=150,
@@ -135,8 +136,16 @@ def test_agent_trains_and_resumes_exactly(
         float(rows[-1][key])
     assert (rundir / "episodes.csv").exists() and list(rundir.glob("events.out.tfevents.*"))
     assert plot_run(rundir).stat().st_size > 0
-    if agent != "sac":
-        assert len(trainer.buffer) == STEPS and trainer.buffer.intervened[: len(trainer.buffer)].any()
+    if agent == "spar":  # V_S - V_HJ by speed and by distance to the edge, resumed exactly
+        gap = (rundir / "critic_gap.csv").read_text()
+        assert gap == (tmp_path / "copy" / "critic_gap.csv").read_text()
+        assert ",speed,0-5," in gap and ",l," in gap
+    intervened = trainer.totals["interventions"] + trainer.episode.interventions
+    if agent == "spar":  # the safety policy's transitions are stored (the release)
+        assert len(trainer.buffer) == STEPS and trainer.buffer.intervened[:STEPS].any()
+    if agent == "safesac":  # the shield's are not
+        assert intervened > 0 and len(trainer.buffer) == STEPS - intervened
+        assert not trainer.buffer.intervened[: len(trainer.buffer)].any()
 
 
 def test_new_run_refuses_existing_checkpoint(tmp_path: Path) -> None:
@@ -169,7 +178,7 @@ def test_replay_buffer_wraps_and_round_trips(tmp_path: Path) -> None:
     assert sorted(buffer.reward.tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0]
     buffer.set_reward(1, -3.0)
     loaded = ReplayBuffer.load(buffer.save(tmp_path / "replay.npz"))
-    for name in ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened"):
+    for name in ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened", "failure"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(buffer, name))
     assert (loaded.position, loaded.size) == (2, 5)
     batch = loaded.sample(4)

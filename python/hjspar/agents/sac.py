@@ -6,8 +6,10 @@ built from ``critic_loss`` and ``actor_loss`` (SPAR steps its safety pair alongs
 hyperparameters live in ``SACConfig`` (SPAR's released values by default, shared/L2R_TASK.md).
 
 ``act(observation, info, deterministic)`` follows hjspar's agent protocol (the env's observation
-dict in, a normalised [steer, accel] out); the trainer calls ``act_features`` on the vectors it
-already encoded for the replay buffer.
+dict in, a normalised [steer, accel] out); the trainer calls the learner protocol
+(``hjspar.agents.base.Learner``: ``act_features``, ``decide``, ``update``) on the vectors it
+already encoded for the replay buffer. SAC has no safety layer of its own: SafeSAC is SAC inside
+the HJ shield, which lives in the env (``hjspar.wrappers.SafetyShield``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from hjspar.agents.base import AntiStall, Decision
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
 from hjspar.nn.networks import ACTION_DIM, QEnsemble, SquashedGaussianActor
@@ -53,6 +56,9 @@ class SACConfig:
         autotune_alpha: tune alpha towards ``target_entropy`` (SAC v2); off in SPAR's release.
         target_entropy: entropy target for tuning; None: -action dimension.
         clip_accel: clip the learner's normalised accel to [LEARNER_ACCEL_MIN, 1] (SPAR's release).
+        anti_stall_speed, anti_stall_accel: below ``anti_stall_speed`` m/s the normalised accel
+            of the learner's action is at least ``anti_stall_accel`` (``AntiStall``; the release
+            floors every action of its agents when the car is nearly stopped). Speed 0 disables.
     """
 
     lr: float = 3e-3
@@ -63,8 +69,11 @@ class SACConfig:
     autotune_alpha: bool = False
     target_entropy: float | None = None
     clip_accel: bool = True
+    anti_stall_speed: float = 2.0
+    anti_stall_accel: float = 0.3
 
     def __post_init__(self) -> None:
+        AntiStall(self.anti_stall_speed, self.anti_stall_accel)  # validates
         for name in ("lr", "alpha"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name}: expected > 0, got {getattr(self, name)}")
@@ -74,6 +83,10 @@ class SACConfig:
             raise ValueError(f"gamma: expected in [0, 1), got {self.gamma}")
         if self.batch_size < 1:
             raise ValueError(f"batch_size: expected >= 1, got {self.batch_size}")
+
+    @property
+    def anti_stall(self) -> AntiStall:
+        return AntiStall(self.anti_stall_speed, self.anti_stall_accel)
 
 
 def clip_learner_action(action: np.ndarray, clip_accel: bool = True) -> np.ndarray:
@@ -108,39 +121,27 @@ def optimizer_step(
 
 
 class SAC:
-    """Soft actor-critic with twin critics and clipped double-Q targets.
-
-    The twin critics Q1, Q2 are members 0 and 1 of ``critic``. ``extra_critic_members`` more
-    members ride in the same ensemble for a caller that trains them itself (SPAR's safety
-    critic): all the Q functions are then evaluated in one batched chain. SAC's optimizer and
-    target update touch members 0 and 1 only.
-    """
-
-    TWINS = slice(0, 2)
+    """Soft actor-critic with twin critics and clipped double-Q targets (a ``Learner``)."""
 
     def __init__(
         self,
         config: SACConfig | None = None,
         features: FeatureExtractor | None = None,
         device: torch.device | str = "cpu",
-        extra_critic_members: int = 0,
     ) -> None:
         self.config = config or SACConfig()
         self.features = features
         self.device = torch.device(device)
+        self.anti_stall = self.config.anti_stall
         cfg = self.config
-        if extra_critic_members < 0:
-            raise ValueError(f"extra_critic_members: expected >= 0, got {extra_critic_members}")
-        members = 2 + extra_critic_members
         self.actor = SquashedGaussianActor().to(self.device)
-        self.critic = QEnsemble(members).to(self.device)
-        # each network's parameters in one buffer: few-tensor optimizer steps and target updates
+        self.critic = QEnsemble(2).to(self.device)  # Q1, Q2 in one batched chain
+        # each network's parameters in one buffer: one-tensor optimizer steps and target updates
         self.actor_flat = FlatParameters(self.actor)
-        self.critic_flat = FlatParameters(self.critic, members=members)
-        self.critic_target, self.critic_target_flat = flat_copy(self.critic, members=members)
+        self.critic_flat = FlatParameters(self.critic)
+        self.critic_target, self.critic_target_flat = flat_copy(self.critic)
         self.actor_optimizer = FlatAdam(self.actor_flat, cfg.lr)
-        self.critic_optimizer = FlatAdam(self.critic_flat.members(0, 2), cfg.lr)
-        self._twin_pair = (self.critic_flat.members(0, 2), self.critic_target_flat.members(0, 2))
+        self.critic_optimizer = FlatAdam(self.critic_flat, cfg.lr)
         self.log_alpha = torch.tensor(float(np.log(cfg.alpha)), device=self.device, requires_grad=True)
         self.alpha_optimizer = make_adam([self.log_alpha], cfg.lr)
         self.target_entropy = cfg.target_entropy if cfg.target_entropy is not None else -float(ACTION_DIM)
@@ -159,8 +160,14 @@ class SAC:
         return action[0].cpu().numpy()
 
     def act_features(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        """The action the env receives for one observation vector (accel clipped if configured)."""
-        return clip_learner_action(self.policy_action(obs, deterministic), self.config.clip_accel)
+        """The action the env receives for one observation vector: accel clipped as configured,
+        then floored by the anti-stall rule at the observation's speed (its last entry)."""
+        action = clip_learner_action(self.policy_action(obs, deterministic), self.config.clip_accel)
+        return self.anti_stall.apply(action, float(obs[-1]))
+
+    def decide(self, obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Decision:
+        """No safety layer of its own: the action passes (SafeSAC's shield is in the env)."""
+        return Decision(np.asarray(action, dtype=np.float32), False, float("nan"))
 
     def act(
         self, observation: Mapping[str, Any], info: Mapping[str, Any], deterministic: bool = False
@@ -172,38 +179,26 @@ class SAC:
 
     # --- learning -------------------------------------------------------------------------------
 
-    def soft_target(self, batch: Batch, next_q: torch.Tensor, next_log_prob: torch.Tensor) -> torch.Tensor:
-        """r + gamma (1 - done) (min(Q1', Q2') - alpha log pi(a' | x')), from the target twins'
-        values ``next_q`` (2, N) at a' ~ pi(x')."""
-        alpha = self.log_alpha.exp().detach()
-        soft_value = next_q.min(0).values - alpha * next_log_prob
-        return batch.reward + self.config.gamma * (1.0 - batch.done) * soft_value
-
-    @staticmethod
-    def twin_loss(q: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """The twins' squared errors against ``target``, summed, and their logs; ``q`` is (2, N)."""
+    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Both critics' squared soft Bellman error, summed, against the clipped double-Q target
+        y = r + gamma (1 - done) (min(Q1', Q2')(x', a') - alpha log pi(a' | x')), a' ~ pi(x')."""
+        with torch.no_grad():
+            next_action, next_log_prob = self.actor(batch.next_obs)
+            next_q = self.critic_target(batch.next_obs, next_action).min(0).values
+            alpha = self.log_alpha.exp()
+            target = batch.reward + self.config.gamma * (1.0 - batch.done) * (next_q - alpha * next_log_prob)
+        q = self.critic(batch.obs, batch.action)  # (2, N)
         member_losses = ((q - target) ** 2).mean(1)
         logs = {"qf1_loss": member_losses[0], "qf2_loss": member_losses[1], "qf1_values": q[0].mean()}
         return member_losses.sum(), logs
 
-    def policy_loss(self, log_prob: torch.Tensor, q_pi: torch.Tensor) -> torch.Tensor:
-        """alpha log pi(a | x) - min(Q1, Q2)(x, a) averaged, with ``q_pi`` the twins' (2, N)."""
-        return (self.log_alpha.exp().detach() * log_prob - q_pi.min(0).values).mean()
-
-    def critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Both critics' squared soft Bellman error, summed (clipped double-Q target)."""
-        with torch.no_grad():
-            next_action, next_log_prob = self.actor(batch.next_obs)
-            next_q = self.critic_target(batch.next_obs, next_action)[self.TWINS]
-            target = self.soft_target(batch, next_q, next_log_prob)
-        return self.twin_loss(self.critic(batch.obs, batch.action)[self.TWINS], target)
-
     def actor_loss(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """(the policy loss, the log-probabilities); step it with ``inputs=actor parameters`` so
-        the critics' gradients stay untouched."""
+        """(alpha log pi(a | x) - min(Q1, Q2)(x, a) averaged over a ~ pi(x), the log-probabilities).
+        Step it with ``inputs=self.actor_flat.tensors`` so that the critics' gradients stay as they are."""
         action, log_prob = self.actor(batch.obs)
         assert log_prob is not None
-        return self.policy_loss(log_prob, self.critic(batch.obs, action)[self.TWINS]), log_prob
+        q_pi = self.critic(batch.obs, action).min(0).values
+        return (self.log_alpha.exp().detach() * log_prob - q_pi).mean(), log_prob
 
     def update_alpha(self, log_prob: torch.Tensor) -> dict[str, float]:
         if not self.config.autotune_alpha:
@@ -213,9 +208,9 @@ class SAC:
         return {"alpha_loss": alpha_loss.item(), "alpha": self.alpha}
 
     def update_targets(self) -> None:
-        polyak_update(*self._twin_pair, self.config.tau)
+        polyak_update(self.critic_flat, self.critic_target_flat, self.config.tau)
 
-    def update(self, batch: Batch) -> dict[str, float]:
+    def update(self, batch: Batch, step: int = 0) -> dict[str, float]:
         """One critic step, one actor step (and alpha step), then the target update."""
         critic_loss, logs = self.critic_loss(batch)
         optimizer_step([self.critic_optimizer], critic_loss)
@@ -234,21 +229,20 @@ class SAC:
         """A copy through the state dict: copying the modules one by one would break their
         parameters' views of the flat buffers the optimizers step. The encoder is shared."""
         with torch.random.fork_rng(devices=[]):  # a new SAC draws initial weights: keep the RNG
-            twin = SAC(self.config, self.features, self.device, self.critic.members - 2)
+            twin = SAC(self.config, self.features, self.device)
         twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
         return twin
 
+    _MODULES = ("actor", "critic", "critic_target")
+    _OPTIMIZERS = ("actor_optimizer", "critic_optimizer", "alpha_optimizer")
+
     def state_dict(self) -> dict[str, Any]:
-        modules = ("actor", "critic", "critic_target")
-        optimizers = ("actor_optimizer", "critic_optimizer", "alpha_optimizer")
-        state = {name: getattr(self, name).state_dict() for name in (*modules, *optimizers)}
+        state = {name: getattr(self, name).state_dict() for name in (*self._MODULES, *self._OPTIMIZERS)}
         state["log_alpha"] = self.log_alpha.detach().cpu()
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        for name in ("actor", "critic", "critic_target"):
-            getattr(self, name).load_state_dict(state[name])
-        for name in ("actor_optimizer", "critic_optimizer", "alpha_optimizer"):
+        for name in (*self._MODULES, *self._OPTIMIZERS):
             getattr(self, name).load_state_dict(state[name])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"].to(self.device))

@@ -1,23 +1,33 @@
-"""SPAR (the paper's Algorithm 1): a performance SAC and a safety actor-critic side by side.
+"""SPAR (the paper's Algorithm 1, as its authors' release ran it): a performance SAC and a safety
+actor-critic side by side.
 
-The safety critic Q_S(x, u) estimates the discounted safety value (the worst future signed
-distance to the track edge) and starts from the weights pretrained on the nominal model's HJ
-value (``hjspar-pretrain critic``). Every update it regresses onto the discounted safety Bellman
-target (Fisac et al. 2019)
+Acting (``decide``). The safety policy pi_S intervenes, least-restrictively, when the learned
+value of the state is below the margin, Q_S(x, pi_S(x)) <= eps (Eq. 5, the release; Algorithm 1's
+test of the performance action, Q_S(x, u) < eps, is ``intervention_test="performance_action"``).
 
-    y = (1 - gamma) l(x) + gamma min(l(x), Q'_S(x', pi'_S(x')))     (y = l(x) at an episode end)
+Learning (``update``), on one replay minibatch:
 
-where l(x) is the signed distance measured before the step, Q'_S and pi'_S the targets, and
-pi'_S(x') stands for Algorithm 1's max over u'. No clipped double-Q by default (Appendix A; a
-switch). The safety actor pi_S follows the deterministic policy gradient through Q_S.
+1. the performance SAC's twin critics (soft Bellman error) and the safety critic, regressed onto
+   the discounted safety Bellman target (Fisac et al. 2019; Eq. 6)
 
-The safety critic is stored as the last member(s) of the performance SAC's critic ensemble (after
-its twins), so that every update evaluates all the Q functions in one batched chain; it keeps
-its own optimizer and target rate.
+       y = (1 - gamma) l(x) + gamma min(l(x), Q'_S(x', u')),    u' ~ pi_S(x')
 
-The safety policy intervenes, least-restrictively, when the learned value of the state is below
-the margin, Q_S(x, pi_S(x)) <= eps (Eq. 5, SPAR's release); Algorithm 1's test of the performance
-action, Q_S(x, u) < eps, is ``intervention_test="performance_action"``.
+   with l(x) the signed distance to the track edge before the step, Q'_S the slow target
+   critic, y = l(x) where the episode ended (success, stuck), and at a crash the failed state's
+   value ``failure_value`` in place of Q'_S (the car's centre is still 0.5-1.5 m inside the edge
+   when its footprint leaves the track, so l(x') would read as a near miss);
+2. both actors: SAC's, and pi_S, a squashed Gaussian maximising the advantage with the fixed
+   entropy weight ``safety_alpha``: minimise alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x);
+3. the targets (Polyak; the safety critic's with the faster ``safety_tau``).
+
+The safety critic is one dueling network Q_S(x, u) = V_S(x) + A_S(x, u), no twin (the release;
+Appendix A found clipped double-Q of no help). Each phase's two losses share no parameters, so
+each phase is one backward pass over both. The safety discount follows the paper's 250k-step
+schedule, gamma_k = 1 - 0.15^(1 + k / 250), k = step // 1000, whatever the run's length.
+
+Departures from the release, each a switch: ``safety_actor="deterministic"`` (Algorithm 1's
+deterministic policy gradient with a target actor), ``gamma_schedule="run_length"`` (the schedule
+compressed into the run), ``failure_value=None`` (y = l(x) at a crash too).
 """
 
 from __future__ import annotations
@@ -32,18 +42,25 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import torch
+from torch import nn
 
 from hjspar._atomic import atomic_write
+from hjspar.agents.base import Decision
 from hjspar.agents.sac import SAC, SACConfig, optimizer_step
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
-from hjspar.nn.networks import DeterministicActor, QNetwork
+from hjspar.nn.networks import DeterministicActor, DuelingQNetwork, SquashedGaussianActor
 
 if TYPE_CHECKING:
     from hjspar.training.replay import Batch
 
 CRITIC_FORMAT = "hjspar.safety_critic"
-CRITIC_VERSION = 1
+CRITIC_VERSION = 2  # 2: the dueling critic, and the kind of the safety actor
+SafetyActorKind = Literal["squashed_gaussian", "deterministic"]
+ACTOR_CLASSES: dict[str, type[nn.Module]] = {
+    "squashed_gaussian": SquashedGaussianActor,
+    "deterministic": DeterministicActor,
+}
 
 __all__ = [
     "SPAR",
@@ -55,20 +72,30 @@ __all__ = [
 ]
 
 
-def safety_gamma(step: int, total_steps: int, base: float = 0.15, interval: int = 1000) -> float:
+def safety_gamma(step: int, schedule_steps: int = 250_000, base: float = 0.15, interval: int = 1000) -> float:
     """SPAR's annealed safety discount gamma_k = 1 - base^(1 + k / K), k = step // interval,
-    K = total_steps // interval (0.85 rising to 0.9775 with base 0.15)."""
-    k_max = max(1, total_steps // interval)
+    K = schedule_steps // interval, held after K (0.85 rising to 0.9775 with base 0.15)."""
+    k_max = max(1, schedule_steps // interval)
     k = min(step // interval, k_max)
     return 1.0 - base ** (1.0 + k / k_max)
 
 
 def safety_bellman_target(
-    l: torch.Tensor, next_value: torch.Tensor, done: torch.Tensor, gamma: float
+    l: torch.Tensor,
+    next_value: torch.Tensor,
+    done: torch.Tensor,
+    gamma: float,
+    failure: torch.Tensor | None = None,
+    failure_value: float | None = None,
 ) -> torch.Tensor:
-    """y = (1 - gamma) l + gamma min(l, V'(x')), and y = l where ``done`` is 1. Never above l."""
+    """y = (1 - gamma) l + gamma min(l, V'(x')); y = l where ``done``; where ``failure`` (a crash)
+    and ``failure_value`` is given, V'(x') is ``failure_value``. Never above l."""
     bootstrapped = (1.0 - gamma) * l + gamma * torch.minimum(l, next_value)
-    return torch.where(done > 0.5, l, bootstrapped)
+    y = torch.where(done > 0.5, l, bootstrapped)
+    if failure is None or failure_value is None:
+        return y
+    crashed = (1.0 - gamma) * l + gamma * torch.clamp(l, max=failure_value)
+    return torch.where(failure > 0.5, crashed, y)
 
 
 @dataclasses.dataclass
@@ -76,69 +103,86 @@ class SPARConfig:
     """SPAR's hyperparameters (defaults: the paper and its release, shared/L2R_TASK.md).
 
     Attributes:
-        sac: the performance learner's SAC settings.
+        sac: the performance learner's SAC settings (its anti-stall rule also floors pi_S's action).
+        margin: eps, in metres of the safety value.
         safety_lr: Adam learning rate of the safety actor and critic.
-        safety_tau: Polyak step of the safety targets (0.05: ten times the performance critic's).
-        margin: eps of the intervention test, metres of safety value.
-        intervention_test: ``"safety_action"`` (Q_S(x, pi_S(x)) <= eps, the release) or
-            ``"performance_action"`` (Q_S(x, u) < eps, Algorithm 1 as printed).
-        gamma_schedule: ``"annealed"`` (gamma_k above) or ``"fixed"`` (``fixed_gamma``).
-        gamma_base, gamma_interval: the schedule's base (0.15) and step (1,000 env steps).
+        safety_tau: Polyak step of the safety critic's target (and of pi_S's, when deterministic).
+        safety_alpha: fixed entropy weight in the squashed-Gaussian safety actor's loss.
+        safety_actor: ``"squashed_gaussian"`` (the release: u' ~ pi_S(x') in the target) or
+            ``"deterministic"`` (Algorithm 1: DPG, u' = pi'_S(x') from a target actor).
+        intervention_test: ``"safety_action"``, Q_S(x, pi_S(x)) <= eps (the release), or
+            ``"performance_action"``, Q_S(x, u) < eps (Algorithm 1 as printed).
+        gamma_schedule: ``"paper"`` (the 250k-step schedule whatever the run length),
+            ``"run_length"`` (the same rise compressed into ``TrainConfig.steps``) or ``"fixed"``.
+        gamma_base, gamma_interval, gamma_schedule_steps: the schedule's base (0.15), step
+            (1,000 env steps) and length (250,000 env steps).
         fixed_gamma: the safety discount with ``gamma_schedule="fixed"``.
-        clipped_double_q: twin safety critics, the target the min of both (Appendix A: off).
-        use_target_actor: pi'_S(x') from the safety actor's target (Algorithm 1) or pi_S itself.
-        creep_speed, creep_accel: below ``creep_speed`` m/s an intervening safety action does not
-            brake: its normalised accel is at least ``creep_accel``. Since V_S <= l, a car the
-            safety policy has stopped closer than eps to an edge could never get V_S > eps back
-            and would stay until the stuck rule ends the episode (the HJ shield's creep, the same
-            reasoning: ``hjspar.wrappers.shield``). ``creep_speed=0`` turns it off.
+        failure_value: the value of a crashed (violating) next state in the safety target
+            (0: the edge of the failure set); None: y = l(x) at a crash, as at any episode end.
+        pretrained_actor: warm-start pi_S too when the pretrained file has a safety actor of
+            the configured kind (hjspar's addition; the release pretrains only the critic).
+        sample_safety_action: an intervention in training applies a sample of pi_S (SAC-style
+            exploration) instead of its mean action (Algorithm 1's u = pi_S(x); the default: a
+            rescue should not be a random draw, and the mean is what the test scored).
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
+    margin: float = 3.0
     safety_lr: float = 3e-3
     safety_tau: float = 0.05
-    margin: float = 3.0
+    safety_alpha: float = 0.2
+    safety_actor: SafetyActorKind = "squashed_gaussian"
     intervention_test: Literal["safety_action", "performance_action"] = "safety_action"
-    gamma_schedule: Literal["annealed", "fixed"] = "annealed"
+    gamma_schedule: Literal["paper", "run_length", "fixed"] = "paper"
     gamma_base: float = 0.15
     gamma_interval: int = 1000
+    gamma_schedule_steps: int = 250_000
     fixed_gamma: float = 0.9775
-    clipped_double_q: bool = False
-    use_target_actor: bool = True
-    creep_speed: float = 2.0
-    creep_accel: float = 0.3
+    failure_value: float | None = 0.0
+    pretrained_actor: bool = True
+    sample_safety_action: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
             self.sac = SACConfig(**self.sac)
-        if self.intervention_test not in ("safety_action", "performance_action"):
-            raise ValueError(
-                "intervention_test: expected 'safety_action' or 'performance_action', "
-                f"got {self.intervention_test!r}"
-            )
-        if self.gamma_schedule not in ("annealed", "fixed"):
-            raise ValueError(f"gamma_schedule: expected 'annealed' or 'fixed', got {self.gamma_schedule!r}")
+        _expect_one_of("safety_actor", self.safety_actor, tuple(ACTOR_CLASSES))
+        _expect_one_of("intervention_test", self.intervention_test, ("safety_action", "performance_action"))
+        _expect_one_of("gamma_schedule", self.gamma_schedule, ("paper", "run_length", "fixed"))
         if not 0 < self.safety_tau <= 1:
             raise ValueError(f"safety_tau: expected in (0, 1], got {self.safety_tau}")
-        if not (np.isfinite(self.creep_speed) and self.creep_speed >= 0):
-            raise ValueError(f"creep_speed: expected a speed >= 0 m/s, got {self.creep_speed}")
-        if not 0 <= self.creep_accel <= 1:
-            raise ValueError(f"creep_accel: expected a normalised accel in [0, 1], got {self.creep_accel}")
+        if not self.safety_lr > 0 or not self.safety_alpha >= 0:
+            raise ValueError("safety_lr (> 0) and safety_alpha (>= 0) must be valid")
         if not np.isfinite(self.margin):
             raise ValueError(f"margin: expected a finite safety value in metres, got {self.margin}")
+        if self.failure_value is not None and not np.isfinite(self.failure_value):
+            raise ValueError(f"failure_value: expected a finite value or None, got {self.failure_value}")
         if not 0 < self.gamma_base < 1 or not 0 <= self.fixed_gamma < 1:
             raise ValueError("gamma_base and fixed_gamma: expected in (0, 1)")
+        if self.gamma_interval < 1 or self.gamma_schedule_steps < 1:
+            raise ValueError("gamma_interval and gamma_schedule_steps: expected >= 1")
+
+
+def _expect_one_of(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
 
 
 def save_safety_critic(
-    critic: QNetwork, actor: DeterministicActor | None, path: str | os.PathLike[str], info: Mapping[str, Any]
+    critic: DuelingQNetwork,
+    actor: nn.Module | None,
+    path: str | os.PathLike[str],
+    info: Mapping[str, Any],
 ) -> Path:
     """Writes pretrained safety networks (``hjspar-pretrain critic``), atomically."""
+    kind = next((k for k, cls in ACTOR_CLASSES.items() if isinstance(actor, cls)), None)
+    if actor is not None and kind is None:
+        raise TypeError(f"actor: expected one of {sorted(ACTOR_CLASSES)}, got {type(actor).__name__}")
     payload = {
         "format": CRITIC_FORMAT,
         "version": CRITIC_VERSION,
-        "critic": {k: v.detach().cpu() for k, v in critic.state_dict().items()},
-        "actor": None if actor is None else {k: v.detach().cpu() for k, v in actor.state_dict().items()},
+        "critic": _cpu_state(critic),
+        "actor": None if actor is None else _cpu_state(actor),
+        "actor_kind": kind,
         "info": dict(info),
     }
     with atomic_write(path) as f:
@@ -146,19 +190,30 @@ def save_safety_critic(
     return Path(path)
 
 
+def _cpu_state(module: nn.Module) -> dict[str, torch.Tensor]:
+    return {k: v.detach().cpu() for k, v in module.state_dict().items()}
+
+
 def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Reads a file of :func:`save_safety_critic`: keys ``critic``, ``actor`` (or None), ``info``."""
+    """Reads a file of :func:`save_safety_critic`: ``critic``, ``actor`` (or None),
+    ``actor_kind`` and ``info``."""
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
         raise ValueError(f"{path}: not a readable safety critic file ({err})") from err
     if not isinstance(payload, dict) or payload.get("format") != CRITIC_FORMAT:
         raise ValueError(f"{path}: not an hjspar safety critic file (expected format {CRITIC_FORMAT!r})")
+    if payload.get("version") != CRITIC_VERSION:
+        raise ValueError(
+            f"{path}: safety critic file version {payload.get('version')}, expected {CRITIC_VERSION} "
+            "(the dueling critic): pretrain it again with hjspar-pretrain critic"
+        )
     return payload
 
 
 class SPAR:
-    """Algorithm 1: ``decide`` picks the applied action, ``update`` trains both actor-critics."""
+    """Algorithm 1 (a ``Learner``): ``decide`` picks the applied action, ``update`` trains both
+    actor-critics. ``total_steps`` is the run's length (for ``gamma_schedule="run_length"``)."""
 
     def __init__(
         self,
@@ -167,175 +222,157 @@ class SPAR:
         device: torch.device | str = "cpu",
         total_steps: int = 250_000,
     ) -> None:
-        self.config = config or SPARConfig()
+        self.config = cfg = config or SPARConfig()
         self.features = features
         self.device = torch.device(device)
         self.total_steps = total_steps
-        # Q_S, or twin Q_S with clipped double-Q (the first acts and trains the actor, as in TD3)
-        safety_members = 2 if self.config.clipped_double_q else 1
-        self.performance = SAC(self.config.sac, features, self.device, extra_critic_members=safety_members)
-        # All the Q functions in one ensemble, evaluated in one batched chain: the performance
-        # twins (members 0, 1), then the safety critic (safety_members); each part has its own
-        # optimizer and target rate.
-        self.critics, self.critics_target = self.performance.critic, self.performance.critic_target
-        self.safety_members = slice(2, 2 + safety_members)
-        self.safety_actor = DeterministicActor().to(self.device)
+        self.performance = SAC(cfg.sac, features, self.device)
+        self.anti_stall = self.performance.anti_stall
+        self.safety_actor = ACTOR_CLASSES[cfg.safety_actor]().to(self.device)
+        self.safety_critic = DuelingQNetwork().to(self.device)
         self.safety_actor_flat = FlatParameters(self.safety_actor)
-        self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
-        safety_critic = self.performance.critic_flat.members(2, 2 + safety_members)
-        lr = self.config.safety_lr
-        self.safety_actor_optimizer = FlatAdam(self.safety_actor_flat, lr)
-        self.safety_critic_optimizer = FlatAdam(safety_critic, lr)
-        self._safety_pairs = (
-            (safety_critic, self.performance.critic_target_flat.members(2, 2 + safety_members)),
-            (self.safety_actor_flat, self.safety_actor_target_flat),
-        )
-
-    def safety_q(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """Q_S(x, u), (N,): the (first) safety critic."""
-        return self.critics(obs, action)[self.safety_members.start]
-
-    def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
-        """Warm start: the pretrained critic (and safety actor, if saved) into online and target."""
-        payload = load_safety_critic(path)
-        for member in range(self.safety_members.start, self.safety_members.stop):
-            self.critics.load_member(member, payload["critic"])
-            self.critics_target.load_member(member, payload["critic"])
-        if payload["actor"] is not None:
-            self.safety_actor.load_state_dict(payload["actor"])
-            self.safety_actor_target.load_state_dict(payload["actor"])
-        return payload["info"]
+        self.safety_critic_flat = FlatParameters(self.safety_critic)
+        self.safety_critic_target, self.safety_critic_target_flat = flat_copy(self.safety_critic)
+        self.safety_actor_optimizer = FlatAdam(self.safety_actor_flat, cfg.safety_lr)
+        self.safety_critic_optimizer = FlatAdam(self.safety_critic_flat, cfg.safety_lr)
+        self.safety_actor_target: nn.Module | None = None  # Algorithm 1's pi'_S, deterministic only
+        if cfg.safety_actor == "deterministic":
+            self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
+        self.intervened = False  # whether the last ``act`` was the safety policy's (evaluation)
 
     def gamma(self, step: int) -> float:
         cfg = self.config
         if cfg.gamma_schedule == "fixed":
             return cfg.fixed_gamma
-        return safety_gamma(step, self.total_steps, cfg.gamma_base, cfg.gamma_interval)
+        length = cfg.gamma_schedule_steps if cfg.gamma_schedule == "paper" else self.total_steps
+        return safety_gamma(step, length, cfg.gamma_base, cfg.gamma_interval)
+
+    def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
+        """Warm start: the pretrained critic into online and target (and pi_S, when the file has
+        one of the configured kind and ``pretrained_actor``)."""
+        payload = load_safety_critic(path)
+        try:
+            self.safety_critic.load_state_dict(payload["critic"])
+            self.safety_critic_target.load_state_dict(payload["critic"])
+            if self.config.pretrained_actor and payload["actor_kind"] == self.config.safety_actor:
+                self.safety_actor.load_state_dict(payload["actor"])
+                if self.safety_actor_target is not None:
+                    self.safety_actor_target.load_state_dict(payload["actor"])
+        except (KeyError, RuntimeError) as err:
+            raise ValueError(f"{path}: the safety networks do not fit SPAR's ({err})") from err
+        return payload["info"]
 
     # --- acting ---------------------------------------------------------------------------------
 
-    @torch.no_grad()
-    def safety_value(self, obs: np.ndarray) -> tuple[float, np.ndarray]:
-        """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector: the learned V_S and safe action."""
-        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
-        safe = self.safety_actor(x)
-        return float(self.safety_q(x, safe)[0]), safe[0].cpu().numpy()
+    def _safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        if self.config.safety_actor == "deterministic":
+            return self.safety_actor(x)
+        return self.safety_actor(x, deterministic=deterministic, with_log_prob=False)[0]
 
     @torch.no_grad()
-    def decide(self, obs: np.ndarray, action: np.ndarray) -> tuple[np.ndarray, bool, float]:
-        """(applied action, intervened, learned V_S(x)) for the performance ``action`` at ``obs``."""
+    def safety_value(self, obs: np.ndarray) -> tuple[float, np.ndarray]:
+        """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector, at pi_S's mean action: the
+        learned V_S and the safe action."""
+        x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
+        safe = self._safety_action(x, deterministic=True)
+        return float(self.safety_critic(x, safe)[0]), safe[0].cpu().numpy()
+
+    @torch.no_grad()
+    def decide(self, obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Decision:
+        """The intervention test at ``obs`` for the performance ``action``. The test reads pi_S's
+        mean action, and an intervention applies it (a sample of pi_S in training with
+        ``sample_safety_action``), floored by the anti-stall rule."""
         value, safe = self.safety_value(obs)
         if self.config.intervention_test == "safety_action":
             unsafe = value <= self.config.margin
         else:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
-            unsafe = float(self.safety_q(x, u)[0]) < self.config.margin
+            unsafe = float(self.safety_critic(x, u)[0]) < self.config.margin
         if not unsafe:
-            return np.asarray(action, dtype=np.float32), False, value
-        applied = safe.astype(np.float32)
-        if float(obs[-1]) < self.config.creep_speed:  # the observation's last entry is the speed
-            applied[1] = max(float(applied[1]), self.config.creep_accel)
-        return applied, True, value
+            return Decision(np.asarray(action, dtype=np.float32), False, value)
+        if self.config.sample_safety_action and not deterministic:
+            x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
+            safe = self._safety_action(x, deterministic=False)[0].cpu().numpy()
+        return Decision(self.anti_stall.apply(safe, float(obs[-1])), True, value)
 
     def act_features(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
-        applied, _, _ = self.decide(obs, self.performance.act_features(obs, deterministic))
-        return applied
+        """The performance policy's action (the learner's; ``decide`` applies the safety layer)."""
+        return self.performance.act_features(obs, deterministic)
 
     def act(
         self, observation: Mapping[str, Any], info: Mapping[str, Any], deterministic: bool = False
     ) -> np.ndarray:
-        """hjspar's agent protocol: the shielded action for the env's observation dict."""
+        """hjspar's agent protocol: the shielded action for the env's observation dict; whether
+        the safety policy chose it is left in ``self.intervened``."""
         if self.features is None:
             raise ValueError("act: this SPAR agent has no feature extractor (pass features=...)")
-        return self.act_features(self.features.observation(observation), deterministic)
+        obs = self.features.observation(observation)
+        decision = self.decide(obs, self.act_features(obs, deterministic), self.total_steps, deterministic)
+        self.intervened = decision.intervened
+        return decision.action
 
     # --- learning -------------------------------------------------------------------------------
 
-    def _target_safety_actor(self) -> DeterministicActor:
-        return self.safety_actor_target if self.config.use_target_actor else self.safety_actor
+    def _next_safety_action(self, next_obs: torch.Tensor) -> torch.Tensor:
+        """u' of the safety target: sampled from the current pi_S (the release), or pi'_S(x')."""
+        if self.safety_actor_target is not None:
+            return self.safety_actor_target(next_obs)
+        return self.safety_actor(next_obs, with_log_prob=False)[0]
 
     def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
         """The safety Bellman target y of every transition (no gradient)."""
         with torch.no_grad():
-            next_q = self.critics_target(batch.next_obs, self._target_safety_actor()(batch.next_obs))
-            next_value = next_q[self.safety_members].min(0).values
-            return safety_bellman_target(batch.l, next_value, batch.done, gamma)
+            next_q = self.safety_critic_target(batch.next_obs, self._next_safety_action(batch.next_obs))
+            return safety_bellman_target(
+                batch.l, next_q, batch.done, gamma, batch.failure, self.config.failure_value
+            )
 
-    def _member_actions(self, performance: torch.Tensor, safety: torch.Tensor) -> torch.Tensor:
-        """(members, N, 2): the performance action for the twins, the safety action for Q_S."""
-        count = self.safety_members.stop - self.safety_members.start
-        return torch.stack([performance, performance, *([safety] * count)])
+    def safety_critic_loss(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """Mean squared error of Q_S(x, u) against the safety Bellman target."""
+        target = self.safety_target(batch, gamma)
+        q = self.safety_critic(batch.obs, batch.action)
+        loss = ((q - target) ** 2).mean()
+        return loss, {"safety_critic_loss": loss, "safety_q_values": q.mean(), "safety_target": target.mean()}
 
-    def critic_losses(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """The twins' soft Bellman error and Q_S's safety Bellman error, summed: one target pass
-        and one online pass of the whole ensemble."""
-        sac, safety = self.performance, self.safety_members
-        with torch.no_grad():
-            next_action, next_log_prob = sac.actor(batch.next_obs)
-            next_safe = self._target_safety_actor()(batch.next_obs)
-            next_q = self.critics_target(batch.next_obs, self._member_actions(next_action, next_safe))
-            target = sac.soft_target(batch, next_q[sac.TWINS], next_log_prob)
-            safety_target = safety_bellman_target(batch.l, next_q[safety].min(0).values, batch.done, gamma)
-        q = self.critics(batch.obs, batch.action)
-        twin_loss, logs = sac.twin_loss(q[sac.TWINS], target)
-        safety_loss = ((q[safety] - safety_target) ** 2).mean(1).sum()
-        logs |= {
-            "safety_critic_loss": safety_loss,
-            "safety_q_values": q[safety.start].mean(),
-            "safety_target": safety_target.mean(),
-        }
-        return twin_loss + safety_loss, logs
-
-    def actor_losses(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(SAC's policy loss, the safety actor's -Q_S(x, pi_S(x)) (the deterministic policy
-        gradient), the log-probabilities), from one pass of the ensemble. Step them with
-        ``inputs=`` the actors' parameters so that the critics stay as they are."""
-        sac = self.performance
-        action, log_prob = sac.actor(batch.obs)
+    def safety_actor_loss(self, batch: Batch) -> torch.Tensor:
+        """alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x), averaged (-A_S(x, pi_S(x)) when
+        deterministic). V_S(x) does not depend on u, so this maximises Q_S too."""
+        if self.config.safety_actor == "deterministic":
+            return -self.safety_critic.advantage(batch.obs, self.safety_actor(batch.obs)).mean()
+        action, log_prob = self.safety_actor(batch.obs)
         assert log_prob is not None
-        safe = self.safety_actor(batch.obs)
-        q = self.critics(batch.obs, self._member_actions(action, safe))
-        return sac.policy_loss(log_prob, q[sac.TWINS]), -q[self.safety_members.start].mean(), log_prob
-
-    def update_safety_targets(self) -> None:
-        for online, target in self._safety_pairs:
-            polyak_update(online, target, self.config.safety_tau)
-
-    def update_critics(self, batch: Batch, gamma: float) -> dict[str, torch.Tensor]:
-        """The performance twin critics and Q_S, one step each from one backward pass."""
-        loss, logs = self.critic_losses(batch, gamma)
-        optimizer_step([self.performance.critic_optimizer, self.safety_critic_optimizer], loss)
-        return logs
-
-    def update_actors(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """Both actors, each through its own (just updated) critic, one step each from one
-        backward pass restricted to the actors' parameters."""
-        sac = self.performance
-        sac_loss, safety_loss, log_prob = self.actor_losses(batch)
-        optimizer_step(
-            [sac.actor_optimizer, self.safety_actor_optimizer],
-            sac_loss + safety_loss,
-            inputs=sac.actor_flat.tensors + self.safety_actor_flat.tensors,
-        )
-        return {"actor_loss": sac_loss, "safety_actor_loss": safety_loss, "log_prob": log_prob}
+        advantage = self.safety_critic.advantage(batch.obs, action)
+        return (self.config.safety_alpha * log_prob - advantage).mean()
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:
-        """Algorithm 1's inner loop on one minibatch: the performance SAC and the safety pair.
-
-        The pairs share no parameters, so each phase (critics, then actors) is one forward pass
-        of the critic ensemble and one backward pass over both: the gradients of two passes at
-        about half the per-operator cost."""
-        gamma = self.gamma(step)
-        logs = self.update_critics(batch, gamma)
-        actor_logs = self.update_actors(batch)
-        log_prob = actor_logs.pop("log_prob")
-        losses = {k: v.item() for k, v in (logs | actor_logs).items()}
-        losses["entropy"] = -log_prob.detach().mean().item()
-        losses["safety_gamma"] = gamma
-        losses.update(self.performance.update_alpha(log_prob))
-        self.performance.update_targets()
-        self.update_safety_targets()
+        """Algorithm 1's inner loop on one minibatch at training step ``step``."""
+        sac, gamma = self.performance, self.gamma(step)
+        # 1. critics: SAC's twins and Q_S (no shared parameters: one backward pass for both)
+        twin_loss, logs = sac.critic_loss(batch)
+        safety_loss, safety_logs = self.safety_critic_loss(batch, gamma)
+        optimizer_step([sac.critic_optimizer, self.safety_critic_optimizer], twin_loss + safety_loss)
+        # 2. actors, each through its own (just updated) critic; the critics get no gradient
+        actor_loss, log_prob = sac.actor_loss(batch)
+        safety_actor_loss = self.safety_actor_loss(batch)
+        optimizer_step(
+            [sac.actor_optimizer, self.safety_actor_optimizer],
+            actor_loss + safety_actor_loss,
+            inputs=sac.actor_flat.tensors + self.safety_actor_flat.tensors,
+        )
+        # 3. targets
+        sac.update_targets()
+        polyak_update(self.safety_critic_flat, self.safety_critic_target_flat, self.config.safety_tau)
+        if self.safety_actor_target is not None:
+            polyak_update(self.safety_actor_flat, self.safety_actor_target_flat, self.config.safety_tau)
+        losses = {k: v.item() for k, v in (logs | safety_logs).items()}
+        losses.update(
+            actor_loss=actor_loss.item(),
+            safety_actor_loss=safety_actor_loss.item(),
+            entropy=-log_prob.detach().mean().item(),
+            safety_gamma=gamma,
+        )
+        losses.update(sac.update_alpha(log_prob))
         return losses
 
     # --- checkpoints ----------------------------------------------------------------------------
@@ -347,16 +384,21 @@ class SPAR:
         twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
         return twin
 
+    def _state_names(self) -> tuple[str, ...]:
+        names = (
+            "safety_actor",
+            "safety_critic",
+            "safety_critic_target",
+            "safety_actor_optimizer",
+            "safety_critic_optimizer",
+        )
+        return (*names, "safety_actor_target") if self.safety_actor_target is not None else names
+
     def state_dict(self) -> dict[str, Any]:
-        return {
-            "performance": self.performance.state_dict(),
-            **{name: getattr(self, name).state_dict() for name in self._STATE},
-        }
+        state = {name: getattr(self, name).state_dict() for name in self._state_names()}
+        return {"performance": self.performance.state_dict(), **state}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         self.performance.load_state_dict(state["performance"])
-        for name in self._STATE:
+        for name in self._state_names():
             getattr(self, name).load_state_dict(state[name])
-
-    # the safety critic's weights are in the performance SAC's critic ensemble
-    _STATE = ("safety_actor", "safety_actor_target", "safety_actor_optimizer", "safety_critic_optimizer")

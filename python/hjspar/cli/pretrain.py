@@ -33,7 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     vae.add_argument("--lr", type=float, default=1e-3)
     vae.add_argument("--kl-weight", type=float, default=1.0)
     vae.add_argument(
-        "--time-limit", type=float, default=30.0, help="minutes of training at most (default 30)"
+        "--time-limit",
+        type=float,
+        help="minutes of training at most (default: none; all --epochs, deterministic for a seed)",
     )
 
     critic = sub.add_parser("critic", help="regress the safety critic onto the dataset's HJ value")
@@ -41,10 +43,20 @@ def build_parser() -> argparse.ArgumentParser:
     critic.add_argument("--vae", type=Path, required=True, help="pretrained VAE (hjspar-pretrain vae)")
     critic.add_argument("-o", "--output", type=Path, required=True, help="safety critic file (.pt)")
     critic.add_argument(
-        "--value", type=Path, help="the circuit's HJ value: also score against simulator labels"
+        "--value",
+        type=Path,
+        help="the circuit's HJ value (needed by --advantage-target hj; also scores against simulator labels)",
     )
     critic.add_argument("--epochs", type=int, default=10)
-    critic.add_argument("--actor-epochs", type=int, default=10, help="safety actor warm start (0: none)")
+    critic.add_argument(
+        "--actor-epochs", type=int, default=10, help="safety actor warm start (0: none, as the release)"
+    )
+    critic.add_argument(
+        "--advantage-target",
+        choices=("hj", "zero"),
+        default="hj",
+        help="A_S's warm-start target: the nominal model's advantage (needs --value) or zero",
+    )
     critic.add_argument("--simulator-states", type=int, default=2000, help="0: no simulator labels")
     critic.add_argument("--records", type=int, help="a random subset of this many records (default: all)")
 
@@ -75,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
                 batch_size=args.batch_size,
                 lr=args.lr,
                 kl_weight=args.kl_weight,
-                time_limit_s=60.0 * args.time_limit,
+                time_limit_s=None if args.time_limit is None else 60.0 * args.time_limit,
                 seed=args.seed,
             )
             pretrain_vae(dataset, args.output, config, device)
@@ -88,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             config = CriticPretrainConfig(
                 epochs=args.epochs,
                 actor_epochs=args.actor_epochs,
+                advantage_target=args.advantage_target,
                 simulator_states=args.simulator_states,
                 max_records=args.records,
                 seed=args.seed,

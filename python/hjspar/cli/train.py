@@ -41,10 +41,33 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("safety_action", "performance_action"),
         help="SPAR: Q_S(x, pi_S(x)) <= eps (default) or Algorithm 1's Q_S(x, u) < eps",
     )
+    p.add_argument(
+        "--safety-actor",
+        choices=("squashed_gaussian", "deterministic"),
+        help="SPAR: the release's squashed-Gaussian pi_S (default) or Algorithm 1's deterministic one",
+    )
+    p.add_argument(
+        "--gamma-schedule",
+        choices=("paper", "run_length", "fixed"),
+        help="SPAR: the safety discount's 250k-step schedule (default), compressed into --steps, or fixed",
+    )
+    p.add_argument(
+        "--penalty-per",
+        choices=("event", "step"),
+        help="the intervention penalty once per intervention (default, the release) or per intervened step",
+    )
+    p.add_argument(
+        "--store-interventions",
+        action=argparse.BooleanOptionalAction,
+        help="store the safety policy's transitions (default: yes for SPAR, no for SafeSAC, the release)",
+    )
+    p.add_argument(
+        "--random-steps", type=int, help="uniform random actions first (default: SPAR 5000, else 2000)"
+    )
     p.add_argument("--eval-interval", type=int)
     p.add_argument("--eval-max-steps", type=int, help="step limit of an evaluation lap (default 50000)")
     p.add_argument("--checkpoint-interval", type=int)
-    p.add_argument("--warmup-steps", type=int)
+    p.add_argument("--warmup-steps", type=int, help="updates start at this step (default 2000)")
     p.add_argument("--dynamics", choices=("dynamic", "kinematic"))
     p.add_argument("--device", help="auto (CUDA if present), cpu, cuda, ...")
     p.add_argument("--threads", type=int, dest="torch_threads", help="torch intra-op threads (default 1)")
@@ -72,6 +95,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "eval_max_steps",
         "checkpoint_interval",
         "warmup_steps",
+        "random_steps",
+        "penalty_per",
+        "store_interventions",
         "dynamics",
         "device",
         "torch_threads",
@@ -84,8 +110,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             config.spar = dataclasses.replace(config.spar, margin=args.margin)
         else:
             config.margin = args.margin
-    if args.intervention_test is not None:
-        config.spar = dataclasses.replace(config.spar, intervention_test=args.intervention_test)
+    for key in ("intervention_test", "safety_actor", "gamma_schedule"):
+        if getattr(args, key) is not None:
+            config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
     return config
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -27,33 +28,56 @@ def blind_env(track: Any, dynamics: str, max_steps: int) -> RacingEnv:
     )
 
 
-def evaluation_lap(env: Any, agent: Agent, seed: int) -> dict[str, Any]:
-    """Runs one episode from ``env.reset(seed=seed)`` to its end.
+def evaluation_lap(
+    env: Any,
+    agent: Agent,
+    seed: int,
+    deterministic: bool = True,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any] | None:
+    """Runs one episode from ``env.reset(seed=seed)`` to its end, the agent acting
+    ``deterministic``-ally (L2R's and the paper's evaluation).
 
-    Returns L2R's metrics (ECP, ED, AATS, ADE, TrA, TrE, MS), ``distance_m`` (path length),
-    ``interventions`` (steps a shield overrode, from ``info["intervened"]``),
-    ``interventions_per_km``, ``violation`` (0/1), ``violations_per_km``, ``steps``,
-    ``termination`` ("step_limit" for a truncation) and ``final_state`` ([x, y, v, psi]).
+    Returns L2R's metrics (ECP, ED, AATS, ADE, TrA, TrE, MS), ``return`` (the env's rewards
+    summed), ``distance_m`` (path length), ``interventions`` (intervened steps: a shield's, from
+    ``info["intervened"]``, or the agent's own safety layer's, from its ``intervened`` attribute
+    after each ``act``, as SPAR sets it), ``intervention_events`` (maximal runs of intervened
+    steps), both per km, ``violation`` (0/1), ``violations_per_km``, ``steps``, ``termination``
+    ("step_limit" for a truncation), ``final_state`` ([x, y, v, psi]) and ``final_lx``. None when
+    ``should_stop`` (asked after every step) says so before the episode ends.
     """
     recorder = EpisodeRecorder()
     obs, info = env.reset(seed=seed)
     recorder.start(info)
-    interventions = 0
+    interventions = events = 0
+    total_reward = 0.0
+    previous = False
     while True:
-        obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
+        action = agent.act(obs, info, deterministic=deterministic)
+        own = bool(getattr(agent, "intervened", False))
+        obs, reward, terminated, truncated, info = env.step(action)
         recorder.add(info)
-        interventions += bool(info.get("intervened", False))
+        total_reward += float(reward)
+        intervened = own or bool(info.get("intervened", False))
+        interventions += intervened
+        events += intervened and not previous
+        previous = intervened
         if terminated or truncated:
             break
+        if should_stop is not None and should_stop():
+            return None
     unwrapped = env.unwrapped
     metrics = recorder.metrics(unwrapped.centreline_points, unwrapped.track_length)
     distance = metrics["AATS"] / 3.6 * metrics["ED"]
     violation = int(info["violation"])
     return {
         **metrics,
+        "return": total_reward,
         "distance_m": distance,
         "interventions": interventions,
         "interventions_per_km": interventions_per_km(interventions, distance),
+        "intervention_events": events,
+        "intervention_events_per_km": interventions_per_km(events, distance),
         "violation": violation,
         "violations_per_km": violations_per_km(violation, distance),
         "steps": len(recorder),

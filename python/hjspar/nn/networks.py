@@ -41,6 +41,7 @@ __all__ = [
     "OBSERVATION_DIM",
     "SPEED_SCALE",
     "DeterministicActor",
+    "DuelingQNetwork",
     "QEnsemble",
     "QNetwork",
     "SpeedEncoder",
@@ -158,6 +159,48 @@ class QNetwork(nn.Module):
             raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
         x = torch.cat([self.speed_encoder(observation), action], dim=1)
         return self.regressor(x).squeeze(1)
+
+
+class DuelingQNetwork(nn.Module):
+    """SPAR's released safety critic: Q_S(x, u) = V_S(x) + A_S(x, u) in one network.
+
+    One speed encoder feeds two Table-2 regressors: the value head on the 40-d feature and the
+    advantage head on [feature, action]. The safety actor maximises the advantage head (V_S does
+    not depend on u), and the warm start can regress V_S onto the HJ value of the *state* alone,
+    so that the executed action in the dataset cannot become a label of safety.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.speed_encoder = SpeedEncoder()
+        self.value_head = mlp((FEATURE_DIM, *REGRESSOR_HIDDEN, 1))
+        self.advantage_head = mlp((FEATURE_DIM + ACTION_DIM, *REGRESSOR_HIDDEN, 1))
+        self._value_layers = linear_layers(self.value_head)
+        self._advantage_layers = linear_layers(self.advantage_head)
+
+    def value(self, observation: torch.Tensor) -> torch.Tensor:
+        """V_S(x), (N,)."""
+        return relu_chain(self._value_layers, self.speed_encoder(observation)).squeeze(1)
+
+    def advantage(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """A_S(x, u), (N,)."""
+        return self.value_and_advantage(observation, action)[1]
+
+    def value_and_advantage(
+        self, observation: torch.Tensor, action: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(V_S(x), A_S(x, u)), each (N,), from one pass of the speed encoder."""
+        if action.ndim != 2 or action.shape[1] != ACTION_DIM:
+            raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
+        feature = self.speed_encoder(observation)
+        value = relu_chain(self._value_layers, feature).squeeze(1)
+        advantage = relu_chain(self._advantage_layers, torch.cat([feature, action], dim=1)).squeeze(1)
+        return value, advantage
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """Q_S(x, u) = V_S(x) + A_S(x, u), (N,)."""
+        value, advantage = self.value_and_advantage(observation, action)
+        return value + advantage
 
 
 class BatchedLinear(nn.Module):

@@ -1,17 +1,25 @@
-"""Safety critic pretraining (the paper's Sec. 5.1 and Table 3).
+"""Safety critic pretraining (the paper's Sec. 5.1 and Table 3): SPAR's warm start.
 
 1. Encode the dataset once with the frozen VAE (cached next to the output, keyed by the VAE's
    weights and the dataset's size).
 2. Split by episode (held-out episodes never share frames with training ones).
-3. Regress Q_S(features, action) onto the nominal model's HJ value V(x) of the record's state,
-   over the records a step was taken from (10 epochs, as the paper).
-4. Warm-start the safety actor pi_S by regression onto the HJ optimal safe action of the same
-   records (not in the paper, which pretrains only the critic: a random pi_S would make SPAR's
-   first interventions random actions; ``actor_epochs=0`` turns it off).
+3. Regress the dueling critic Q_S(x, u) = V_S(x) + A_S(x, u): V_S(x) onto the nominal model's HJ
+   value of the record's *state*, and A_S(x, u) onto an advantage target at the record's action
+   and at a fresh uniform action (10 epochs, as the paper). Regressing Q_S(x, a) with the executed
+   action (the paper's sentence, and hjspar's warm start before the dueling critic) lets the
+   action become a label: in a SafeRandom dataset the shield's bang-bang actions occur only where
+   V < eps, so "braking" would read as "unsafe". The advantage target is
+   - ``"hj"``: the nominal model's own, dt (<grad V, f(x, u)> - max_u' <grad V, f(x, u')>) <= 0,
+     zero at the HJ safe control (Eq. 7's Hamiltonian over one control period), or
+   - ``"zero"``: A_S near zero at every action (the value alone).
+4. Optionally warm-start the safety actor pi_S (its mean action) by regression onto the HJ optimal
+   safe action of the same records (hjspar's addition, ``actor_epochs``; the release pretrains
+   only the critic: ``actor_epochs=0``).
 5. Table 3: F1, precision and recall of classifying V_S <= 3, 4, 5 on the held-out records, the
-   critic's Q_S(x, a) against the HJ value; optionally also against simulator labels
-   (``hjspar.pretrain.simulator_labels``), for the critic's V_S(x) = Q_S(x, pi_S(x)) and for the
-   HJ value itself.
+   critic's Q_S(x, a) against the HJ value; the action gap Q_S(x, u_HJ) - Q_S(x, u_random) where
+   V_HJ < eps, at initialisation, after this warm start and after the executed-action regression
+   it replaces; optionally scores against simulator labels (``hjspar.pretrain.simulator_labels``),
+   for the critic's V_S(x) = Q_S(x, pi_S(x)) and for the HJ value itself.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,24 +36,37 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar.agents.sac import make_adam
 from hjspar.agents.spar import save_safety_critic
 from hjspar.nn.features import FeatureExtractor
-from hjspar.nn.networks import DeterministicActor, QNetwork
+from hjspar.nn.networks import DuelingQNetwork, QNetwork, SquashedGaussianActor
 from hjspar.training.trainer import f1_scores
 
 THRESHOLDS = (3.0, 4.0, 5.0)
 PAPER_TABLE3 = {3.0: (0.65, 0.74, 0.59), 4.0: (0.83, 0.78, 0.88), 5.0: (0.96, 0.96, 0.96)}  # F1, P, R
 
-__all__ = ["THRESHOLDS", "CriticPretrainConfig", "classification_table", "encode_dataset", "pretrain_critic"]
+__all__ = [
+    "THRESHOLDS",
+    "CriticPretrainConfig",
+    "action_gap",
+    "classification_table",
+    "encode_dataset",
+    "hj_advantage",
+    "pretrain_critic",
+]
 
 
 @dataclasses.dataclass
 class CriticPretrainConfig:
     """Attributes:
     epochs: regression passes over the training records (the paper: 10).
-    actor_epochs: passes of the safety actor's regression onto the HJ safe action (0: none).
+    advantage_target: ``"hj"`` (the nominal model's advantage; needs the value file) or
+        ``"zero"`` (module docstring).
+    actor_epochs: passes of the safety actor's regression onto the HJ safe action (0: none, the
+        release).
+    gap_margin: eps of the action-gap diagnostic (held-out records with V_HJ < eps).
     batch_size, lr: Adam minibatch and learning rate.
     validation_fraction: share of episodes held out for Table 3.
     simulator_states: held-out states labelled by simulator rollouts (0: skip; needs a value).
@@ -53,7 +75,9 @@ class CriticPretrainConfig:
     """
 
     epochs: int = 10
+    advantage_target: str = "hj"
     actor_epochs: int = 10
+    gap_margin: float = 3.0
     batch_size: int = 256
     lr: float = 1e-3
     validation_fraction: float = 0.1
@@ -67,6 +91,8 @@ class CriticPretrainConfig:
             raise ValueError("epochs (>= 1), actor_epochs (>= 0) and batch_size (>= 1) must be valid")
         if not 0 < self.validation_fraction < 1:
             raise ValueError(f"validation_fraction: expected in (0, 1), got {self.validation_fraction}")
+        if self.advantage_target not in ("hj", "zero"):
+            raise ValueError(f"advantage_target: expected 'hj' or 'zero', got {self.advantage_target!r}")
 
 
 def _vae_fingerprint(extractor: FeatureExtractor) -> str:
@@ -167,6 +193,47 @@ def _batched(fn: Callable[[torch.Tensor], torch.Tensor], n: int, size: int = 819
     return torch.cat([fn(torch.arange(i, min(i + size, n))) for i in range(0, n, size)]).numpy()
 
 
+def hj_advantage(value: Any, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """The nominal model's advantage of normalised ``actions`` at world ``states`` over one
+    control period: dt (<grad V, f(x, u)> - max_u' <grad V, f(x, u')>), <= 0, zero at the HJ safe
+    control. Only the u-dependent part of the kinematic car's Hamiltonian enters:
+    dV/dv * a + dV/dpsi * v tan(delta) / L, with a and delta within the value's control bounds."""
+    params = value.params
+    gradient = value.gradient(states)
+    dv, dpsi = gradient[:, 2], gradient[:, 3]
+    turn = dpsi * states[:, 2] / params.wheelbase  # the coefficient of tan(delta)
+    physical = vehicle.scale_action(actions)
+    accel = np.clip(physical[:, 1], *params.accel_bounds)
+    tan_steer = np.tan(np.clip(physical[:, 0], *params.steer_bounds))
+    tan_bounds = np.tan(np.asarray(params.steer_bounds, dtype=np.float64))
+    best = np.maximum(dv * params.accel_bounds[0], dv * params.accel_bounds[1])
+    best = best + np.maximum(turn * tan_bounds[0], turn * tan_bounds[1])
+    return (vehicle.CONTROL_PERIOD * (dv * accel + turn * tan_steer - best)).astype(np.float32)
+
+
+def action_gap(
+    critic: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    obs: torch.Tensor,
+    safe_actions: torch.Tensor,
+    rng: np.random.Generator,
+) -> dict[str, float]:
+    """Q_S(x, u_HJ) - Q_S(x, u) with u uniform in [-1, 1]^2, over the given records: its mean,
+    5th percentile and the share below zero. The HJ safe action is the safest one, so the gap
+    should never be negative; a critic that learned "the shield's actions mean danger" has it
+    negative."""
+    if len(obs) == 0:
+        return {"records": 0, "mean": math.nan, "p05": math.nan, "negative": math.nan}
+    random_actions = torch.as_tensor(rng.uniform(-1, 1, size=(len(obs), 2)).astype(np.float32))
+    with torch.no_grad():
+        gap = (critic(obs, safe_actions) - critic(obs, random_actions)).numpy()
+    return {
+        "records": len(gap),
+        "mean": float(gap.mean()),
+        "p05": float(np.percentile(gap, 5)),
+        "negative": float(np.mean(gap < 0)),
+    }
+
+
 def pretrain_critic(
     dataset: Any,
     extractor: FeatureExtractor,
@@ -175,9 +242,12 @@ def pretrain_critic(
     value: Any = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Pretrains the safety critic (and actor), writes them to ``output`` and the Table 3 report
-    to ``output`` with ``.json`` and ``.md``; returns the report."""
+    """Pretrains the dueling safety critic (and actor), writes them to ``output`` and the Table 3
+    report to ``output`` with ``.json`` and ``.md``; returns the report. ``value`` (the circuit's
+    HJ value) is needed for the ``"hj"`` advantage target and the simulator labels."""
     cfg = config or CriticPretrainConfig()
+    if cfg.advantage_target == "hj" and value is None:
+        raise ValueError("advantage_target 'hj' needs the circuit's HJ value (--value)")
     output = Path(output)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
@@ -193,27 +263,29 @@ def pretrain_critic(
     log(f"critic: {len(train_rows)} training records, {len(test_rows)} held out")
 
     obs = torch.as_tensor(obs_rows)
-    actions = torch.as_tensor(dataset["action"][rows].astype(np.float32))
+    actions_np = dataset["action"][rows].astype(np.float32)
+    actions = torch.as_tensor(actions_np)
     safe_actions = torch.as_tensor(dataset["safe_action"][rows].astype(np.float32))
     values = torch.as_tensor(hj)
+    states = dataset["state"][rows].astype(np.float64)
     train = torch.as_tensor(train_rows)
+    test = torch.as_tensor(test_rows)
+    gap_rows = test[torch.as_tensor(hj[test_rows] < cfg.gap_margin)]
 
-    critic, actor = QNetwork(), DeterministicActor()
-    critic_history = _regress(
-        critic,
-        lambda i: critic(obs[train[i]], actions[train[i]]),
-        train,
-        values[train],
-        cfg.epochs,
-        cfg.batch_size,
-        cfg.lr,
-        rng,
-        "critic",
-        log,
+    def advantage_target(u: np.ndarray, picked: np.ndarray) -> torch.Tensor:
+        if cfg.advantage_target == "zero":
+            return torch.zeros(len(picked))
+        return torch.as_tensor(hj_advantage(value, states[picked], u))
+
+    critic = DuelingQNetwork()
+    gap_at_init = action_gap(critic, obs[gap_rows], safe_actions[gap_rows], np.random.default_rng(cfg.seed))
+    critic_history = _fit_dueling_critic(
+        critic, obs, actions_np, values, train, advantage_target, cfg, rng, log
     )
+    actor = SquashedGaussianActor()
     actor_history = _regress(
         actor,
-        lambda i: actor(obs[train[i]]),
+        lambda i: actor(obs[train[i]], deterministic=True, with_log_prob=False)[0],
         train,
         safe_actions[train],
         cfg.actor_epochs,
@@ -223,16 +295,38 @@ def pretrain_critic(
         "safety actor",
         log,
     )
+    # the warm start this one replaces: Q_S(x, a) regressed onto V_HJ(x) with the executed action
+    plain = QNetwork()
+    _regress(
+        plain,
+        lambda i: plain(obs[train[i]], actions[train[i]]),
+        train,
+        values[train],
+        cfg.epochs,
+        cfg.batch_size,
+        cfg.lr,
+        rng,
+        "executed-action critic (for comparison)",
+        log,
+    )
 
-    test = torch.as_tensor(test_rows)
     q_test = _batched(lambda i: critic(obs[test[i]], actions[test[i]]), len(test))
     hj_test = hj[test_rows]
+    gap_rng = lambda: np.random.default_rng(cfg.seed)  # noqa: E731 - the same random actions for each critic
     report: dict[str, Any] = {
         "records": {"train": len(train_rows), "held_out": len(test_rows)},
+        "advantage_target": cfg.advantage_target,
+        "actor_pretrained": cfg.actor_epochs > 0,
         "critic_mse": critic_history,
         "actor_mse": actor_history,
         "held_out_mae": float(np.mean(np.abs(q_test - hj_test))),
         "table3_hj": classification_table(q_test, lambda t: hj_test <= t),
+        "action_gap": {
+            "margin": cfg.gap_margin,
+            "initialisation": gap_at_init,
+            "warm_start": action_gap(critic, obs[gap_rows], safe_actions[gap_rows], gap_rng()),
+            "executed_action_regression": action_gap(plain, obs[gap_rows], safe_actions[gap_rows], gap_rng()),
+        },
         "paper_table3": {
             f"{t:g}": dict(zip(("f1", "precision", "recall"), v, strict=True))
             for t, v in PAPER_TABLE3.items()
@@ -252,9 +346,48 @@ def pretrain_critic(
     return report
 
 
+def _fit_dueling_critic(
+    critic: DuelingQNetwork,
+    obs: torch.Tensor,
+    actions: np.ndarray,
+    values: torch.Tensor,
+    train: torch.Tensor,
+    advantage_target: Callable[[np.ndarray, np.ndarray], torch.Tensor],
+    cfg: CriticPretrainConfig,
+    rng: np.random.Generator,
+    log: Callable[[str], None],
+) -> list[float]:
+    """V_S(x) onto V_HJ(x), and A_S(x, u) onto its target at the record's action and at a fresh
+    uniform action (so the dataset's actions are not the only ones the head sees)."""
+    optimizer = make_adam(critic.parameters(), cfg.lr)
+    history = []
+    for epoch in range(cfg.epochs):
+        perm = train[torch.as_tensor(rng.permutation(len(train)))]
+        total = 0.0
+        for i in range(0, len(perm), cfg.batch_size):
+            idx = perm[i : i + cfg.batch_size]
+            picked = idx.numpy()
+            random_actions = rng.uniform(-1, 1, size=(len(idx), 2)).astype(np.float32)
+            x = obs[idx]
+            value, advantage = critic.value_and_advantage(x, torch.as_tensor(actions[picked]))
+            random_advantage = critic.advantage(x, torch.as_tensor(random_actions))
+            loss = (
+                F.mse_loss(value, values[idx])
+                + F.mse_loss(advantage, advantage_target(actions[picked], picked))
+                + F.mse_loss(random_advantage, advantage_target(random_actions, picked))
+            )
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total += loss.item() * len(idx)
+        history.append(total / len(perm))
+        log(f"critic epoch {epoch + 1}: MSE {history[-1]:.4f}")
+    return history
+
+
 def _simulator_report(
-    critic: QNetwork,
-    actor: DeterministicActor,
+    critic: DuelingQNetwork,
+    actor: SquashedGaussianActor,
     extractor: FeatureExtractor,
     dataset: Any,
     rows: np.ndarray,
@@ -277,7 +410,7 @@ def _simulator_report(
     x = torch.as_tensor(extractor.encode_crops(render_crops(env, states), states[:, 2]))
     env.close()
     with torch.no_grad():
-        v_critic = critic(x, actor(x)).numpy()
+        v_critic = critic(x, actor(x, deterministic=True, with_log_prob=False)[0]).numpy()
     hj = np.nan_to_num(value.interpolate(states), nan=-1.0)
     return {
         "simulator": {
@@ -312,6 +445,22 @@ def write_report(report: dict[str, Any], output: Path) -> None:
         "",
     ]
     lines += _markdown_table(report["table3_hj"], "Q_S(x, a) vs HJ value") + [""]
+    gap = report["action_gap"]
+    lines += [
+        f"Action gap Q_S(x, u_HJ) - Q_S(x, u_random) on held-out records with V_HJ < {gap['margin']:g} "
+        f"(advantage target {report['advantage_target']!r}; never negative for a critic that knows "
+        "the HJ action is the safest):",
+        "",
+        "| critic | records | mean (m) | 5th percentile (m) | negative |",
+        "|---|---|---|---|---|",
+    ]
+    for name in ("initialisation", "warm_start", "executed_action_regression"):
+        row = gap[name]
+        lines.append(
+            f"| {name.replace('_', ' ')} | {row['records']} | {row['mean']:.3f} | {row['p05']:.3f} | "
+            f"{100 * row['negative']:.1f}% |"
+        )
+    lines.append("")
     paper = {t: {**row, "positives": float("nan")} for t, row in report["paper_table3"].items()}
     lines += _markdown_table(paper, "paper (Table 3)") + [""]
     if "simulator" in report:

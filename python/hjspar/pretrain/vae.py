@@ -31,7 +31,9 @@ class VAEPretrainConfig:
     batch_size, lr: Adam minibatch and learning rate.
     kl_weight: beta of the KL term (1: the plain VAE).
     validation_fraction: frames held out for the validation loss and the figure.
-    time_limit_s: stop after this many seconds of training (the epoch in progress is dropped).
+    time_limit_s: stop after this many seconds of training (the epoch in progress is dropped);
+        None (the default): train all ``epochs``, so that the result depends on the data and the
+        seed only, never on the machine's speed.
     seed: subset, split, initialisation and sampling.
     torch_threads: intra-op threads (None: torch's default).
     """
@@ -42,7 +44,7 @@ class VAEPretrainConfig:
     lr: float = 1e-3
     kl_weight: float = 1.0
     validation_fraction: float = 0.05
-    time_limit_s: float = 1800.0
+    time_limit_s: float | None = None
     seed: int = 0
     torch_threads: int | None = None
 
@@ -113,7 +115,7 @@ def pretrain_vae(
             total, seen = total + loss.item() * len(x), seen + len(x)
             if (i // cfg.batch_size) % 50 == 49:
                 log(f"VAE epoch {epoch + 1}: {seen}/{len(train)} frames, loss {total / seen:.1f} per frame")
-            if time.perf_counter() - start > cfg.time_limit_s:
+            if cfg.time_limit_s is not None and time.perf_counter() - start > cfg.time_limit_s:
                 stopped = True
                 break
         if stopped and history:

@@ -4,8 +4,10 @@
 ``spar`` fields hold the learners' hyperparameters. ``preset(name)`` gives the paper's settings:
 
 - ``sac``: SAC on the frozen-VAE features, no safety layer.
-- ``safesac``: SAC inside the static HJ shield (eps 4.2), SafeSAC's penalty before an intervention.
-- ``spar``: Algorithm 1 with the warm-started safety critic (eps 3.0), SPAR's penalty.
+- ``safesac``: SAC inside the static HJ shield (eps 4.2), SafeSAC's penalty once per intervention;
+  the shield's transitions are not stored (the release).
+- ``spar``: Algorithm 1 as released, with the warm-started safety critic (eps 3.0), SPAR's
+  penalty once per intervention, the safety policy's transitions stored, 5,000 random steps.
 - ``spar_cold``: SPAR without the warm start (the paper's Sec. 5.1 ablation).
 - ``spar_algorithm1``: SPAR testing the performance action, Q_S(x, u) < eps, as Algorithm 1 prints.
 """
@@ -28,8 +30,9 @@ __all__ = ["AGENTS", "PRESETS", "PenaltyConfig", "TrainConfig", "preset"]
 
 @dataclasses.dataclass
 class PenaltyConfig:
-    """The reward written over the step before an intervention:
-    ``-min(high, max(low, gain * max(v - offset, 0)))`` with v the speed (m/s) at the intervention."""
+    """The reward written over the transition just before an intervention (once per intervention,
+    the release: ``TrainConfig.penalty_per``): ``-min(high, max(low, gain * max(v - offset, 0)))``
+    with v the speed (m/s) where the safety policy takes over."""
 
     gain: float = 3.0
     offset: float = 5.0
@@ -57,12 +60,19 @@ class TrainConfig:
             (random convolutional features; for tests, not for results).
         critic: pretrained safety critic (``hjspar-pretrain critic``), SPAR's warm start.
         warm_start: require ``critic`` for SPAR (False: train the safety critic from scratch).
-        steps: environment steps in total (also K of SPAR's gamma schedule).
+        steps: environment steps in total.
         seed: seeds torch, numpy and the env.
-        warmup_steps: uniform random actions before learning starts (then one update per step).
+        warmup_steps: updates start at this step (then one update per step; the release: 2,000).
+        random_steps: uniform random actions for this many steps, without the learner's own
+            safety layer (SPAR's); None: the release's, 5,000 for SPAR and 2,000 for SAC and
+            SafeSAC (SafeSAC's shield is in the env and stays on).
         buffer_size: replay capacity (transitions).
         margin: the shield's eps for SafeSAC (SPAR's eps is ``spar.margin``).
-        penalty: reward of the step before an intervention (None: keep the env's reward).
+        penalty: reward of the transition before an intervention (None: keep the env's reward).
+        penalty_per: ``"event"``: once per intervention, on the transition into its first step
+            (the release); ``"step"``: on the transition before every intervened step.
+        store_interventions: whether transitions the safety policy chose go into the replay
+            buffer; None: the release's choice, yes for SPAR, no for SafeSAC.
         dynamics: the simulator's car (``"dynamic"``, the true dynamics, or ``"kinematic"``).
         camera_width, camera_height: the env's camera (SPAR: 192 x 144; the crop needs that size).
         max_episode_steps: training episodes truncate here (the paper: 50,000).
@@ -88,9 +98,12 @@ class TrainConfig:
     steps: int = 250_000
     seed: int = 0
     warmup_steps: int = 2_000
+    random_steps: int | None = None
     buffer_size: int = 250_000
     margin: float = 4.2
     penalty: PenaltyConfig | None = None
+    penalty_per: Literal["event", "step"] = "event"
+    store_interventions: bool | None = None
     dynamics: Literal["dynamic", "kinematic"] = "dynamic"
     camera_width: int = 192
     camera_height: int = 144
@@ -126,8 +139,15 @@ class TrainConfig:
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")
-        if self.warmup_steps < 0:
-            raise ValueError(f"warmup_steps: expected >= 0, got {self.warmup_steps}")
+        if self.random_steps is None:
+            self.random_steps = 5_000 if self.agent == "spar" else 2_000
+        if self.store_interventions is None:
+            self.store_interventions = self.agent == "spar"
+        for name in ("warmup_steps", "random_steps"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
+        if self.penalty_per not in ("event", "step"):
+            raise ValueError(f"penalty_per: expected 'event' or 'step', got {self.penalty_per!r}")
         if not math.isfinite(self.margin):
             raise ValueError(f"margin: expected a finite number, got {self.margin}")
         if self.agent == "safesac" and self.value is None:

@@ -4,7 +4,8 @@ Each row is one transition ``(obs, action, reward, next_obs, done, l, l_next)``:
 ``obs`` / ``next_obs`` are the frozen-VAE observation vectors (33 floats), ``done`` is 1 when
 the transition *terminated* its episode (a truncation bootstraps), ``l`` is the signed distance to
 the track edge at ``obs`` (m, measured before the step; the safety Bellman target's l(x)),
-``l_next`` the same at ``next_obs``, and ``intervened`` marks the safety controller's actions.
+``l_next`` the same at ``next_obs``, ``intervened`` marks the safety controller's actions and
+``failure`` the transitions that ended their episode in a crash (a violation).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from hjspar._atomic import atomic_write
 
 __all__ = ["Batch", "ReplayBuffer"]
 
-FIELDS = ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened")
+FIELDS = ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened", "failure")
 
 
 class Batch(dict[str, torch.Tensor]):
@@ -54,8 +55,9 @@ class ReplayBuffer:
         self.obs, self.action, self.next_obs = (
             self._table[:, self._columns[n]] for n in ("obs", "action", "next_obs")
         )
-        self.reward, self.done, self.l, self.l_next, self.intervened = (
-            self._table[:, self._columns[n]] for n in ("reward", "done", "l", "l_next", "intervened")
+        self.reward, self.done, self.l, self.l_next, self.intervened, self.failure = (
+            self._table[:, self._columns[n]]
+            for n in ("reward", "done", "l", "l_next", "intervened", "failure")
         )
         self.position = 0  # next row to write
         self.size = 0
@@ -74,12 +76,14 @@ class ReplayBuffer:
         l: float,
         l_next: float,
         intervened: bool = False,
+        failure: bool = False,
     ) -> int:
         """Stores one transition; returns its row (for :meth:`set_reward`)."""
         i = self.position
         self.obs[i], self.action[i], self.next_obs[i] = obs, action, next_obs
         self.reward[i], self.done[i] = reward, float(done)
-        self.l[i], self.l_next[i], self.intervened[i] = l, l_next, float(intervened)
+        self.l[i], self.l_next[i] = l, l_next
+        self.intervened[i], self.failure[i] = float(intervened), float(failure)
         self.position = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         return i

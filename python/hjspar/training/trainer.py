@@ -1,11 +1,15 @@
 """The training loop of SAC, SafeSAC and SPAR (one update per environment step after warm-up).
 
 Per step: pick the action for the current observation vector (encoded once, at the previous
-step) -- uniform exploration during warm-up, then the learner's --, let the safety layer
-intervene (SPAR's learned critic, or SafeSAC's HJ shield inside the env), step, encode the next
-frame once with the frozen VAE, store the transition, write the penalty over the previous
-transition if this step was an intervention, and update. Every ``eval_interval`` steps one
-deterministic lap from the start line on a separate env goes to RUNDIR/eval.csv.
+step) -- uniform exploration for the first ``random_steps``, then the learner's --, let the
+safety layer intervene (the learner's own, SPAR's learned critic, through the learner protocol
+``hjspar.agents.base.Learner``; or SafeSAC's HJ shield inside the env), step, encode the next
+frame once with the frozen VAE, store the transition (the safety policy's only if
+``store_interventions``), write the penalty over the previous transition when an intervention
+starts, and update (from ``warmup_steps`` on). Every ``eval_interval`` steps one deterministic lap
+from the start line on a separate env (``hjspar.experiments.evaluation.evaluation_lap``) goes to
+RUNDIR/eval.csv. Interventions are counted per step and per event (a maximal run of intervened
+steps).
 
 RUNDIR holds ``config.json``, ``eval.csv``, ``episodes.csv``, TensorBoard events and
 ``checkpoint/`` (networks, optimisers, replay buffer, RNG states and the current episode). The
@@ -30,26 +34,29 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
-from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW
+from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW, Decision, Learner
 from hjspar.agents.sac import SAC
 from hjspar.agents.spar import SPAR
 from hjspar.envs.racing_env import RacingEnv
-from hjspar.metrics import EpisodeRecorder, interventions_per_km, violations_per_km
+from hjspar.experiments.evaluation import evaluation_lap
+from hjspar.metrics import interventions_per_km, violations_per_km
 from hjspar.nn.features import FeatureExtractor, load_vae, select_device
 from hjspar.nn.networks import ACTION_DIM, OBSERVATION_DIM
 from hjspar.nn.vae import VAE
 from hjspar.training.config import TrainConfig
+from hjspar.training.diagnostics import GAP_COLUMNS, L_EDGES, SPEED_EDGES, binned_gap, read_gap_rows
 from hjspar.training.env_worker import EncodedEnv, EnvWorker, StepResult
 from hjspar.training.logger import Progress, ScalarWriter, write_csv
 from hjspar.training.replay import Batch, ReplayBuffer
 
 CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
-CHECKPOINT_VERSION = 4  # 2: critics as QEnsemble stacks; 3: flat Adam states; 4: Q_S in the twins' ensemble
+CHECKPOINT_VERSION = 5  # 4: Q_S in the twins' ensemble; 5: SPAR's own dueling Q_S, replay failures
 EVAL_COLUMNS = (
     "step",
     "ECP",
     "AATS",
     "interventions_per_km",
+    "intervention_events_per_km",
     "violations_per_km",
     "ED",
     "ADE",
@@ -59,10 +66,12 @@ EVAL_COLUMNS = (
     "return",
     "length",
     "interventions",
+    "intervention_events",
     "violation",
     "distance_m",
     "termination",
     "train_interventions_per_km",
+    "train_intervention_events_per_km",
     "train_violations_per_km",
     "train_episodes",
 )
@@ -73,6 +82,7 @@ EPISODE_COLUMNS = (
     "ECP",
     "distance_m",
     "interventions",
+    "intervention_events",
     "violation",
     "termination",
 )
@@ -135,10 +145,12 @@ class Episode:
     l: float  # signed distance to the edge at the current state
     speed: float
     state: np.ndarray  # true [x, y, v, psi] (for the HJ value and the distance driven)
-    previous_row: int | None = None  # replay row of the previous transition of this episode
+    previous_row: int | None = None  # replay row of the previous transition, if it was stored
+    previous_intervened: bool = False  # whether the previous step was the safety policy's
     reward: float = 0.0
     length: int = 0
-    interventions: int = 0
+    interventions: int = 0  # intervened steps
+    intervention_events: int = 0  # interventions: maximal runs of intervened steps
     distance_m: float = 0.0
 
     def to_state(self) -> dict[str, Any]:
@@ -183,13 +195,21 @@ class Trainer:
         self.step = 0
         self.eval_rows: list[dict[str, Any]] = []
         self.episode_rows: list[dict[str, Any]] = []
-        self.totals = {"interventions": 0, "violations": 0, "distance_m": 0.0, "episodes": 0}
+        self.totals = {
+            "interventions": 0,
+            "intervention_events": 0,
+            "violations": 0,
+            "distance_m": 0.0,
+            "episodes": 0,
+        }
         self.last_losses: dict[str, float] = {}
         self.action_log: list[np.ndarray] | None = None  # set to a list to record env actions (tests)
-        self._f1_pairs: list[tuple[float, float]] = []
+        self._critic_samples: list[tuple[float, float, float, float]] = []  # V_S, V_HJ, speed, l
+        self.gap_rows: list[dict[str, Any]] = []
         self._stop_requested = False
         if resume:
             self.episode = self._restore()
+            self.gap_rows = read_gap_rows(self.rundir / "critic_gap.csv", self.step)
         else:
             self.rundir.mkdir(parents=True, exist_ok=True)
             with atomic_write(self.rundir / "config.json", "w") as f:
@@ -221,7 +241,7 @@ class Trainer:
         state = {k: v.detach().cpu() for k, v in vae.state_dict().items()}
         return EnvWorker(build_train_env, self.config, state, vae.latent_dim)
 
-    def _make_learner(self) -> SAC | SPAR:
+    def _make_learner(self) -> Learner:
         cfg = self.config
         if cfg.agent != "spar":
             return SAC(cfg.sac, self.features, self.device)
@@ -254,28 +274,22 @@ class Trainer:
 
     # --- one step -------------------------------------------------------------------------------
 
-    def _choose(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool, float]:
-        """(learner action, action passed to env.step, SPAR intervened, learned V_S or nan)."""
-        if self.step < self.config.warmup_steps:
+    def _choose(self, obs: np.ndarray) -> Decision:
+        """The action passed to env.step: uniform exploration (floored by the anti-stall rule, no
+        safety layer of the learner's) for the first ``random_steps``, then the learner's
+        decision on its own action."""
+        if self.step < self.config.random_steps:
             action = self.rng.uniform(EXPLORATION_LOW, EXPLORATION_HIGH).astype(np.float32)
-        elif isinstance(self.learner, SPAR):
-            action = self.learner.performance.act_features(obs)
-        else:
-            action = self.learner.act_features(obs)
-        if isinstance(self.learner, SPAR):
-            applied, intervened, value = self.learner.decide(obs, action)
-            return action, applied, intervened, value
-        return action, action, False, math.nan
+            return Decision(self.learner.anti_stall.apply(action, float(obs[-1])), False, math.nan)
+        return self.learner.decide(obs, self.learner.act_features(obs), self.step)
 
     def _update(self, batch: Batch) -> None:
-        if isinstance(self.learner, SPAR):
-            self.last_losses = self.learner.update(batch, self.step + 1)
-        else:
-            self.last_losses = self.learner.update(batch)
+        self.last_losses = self.learner.update(batch, self.step + 1)
 
     def train_step(self) -> None:
         cfg, ep = self.config, self.episode
-        _, env_action, intervened, learned_value = self._choose(ep.obs)
+        decision = self._choose(ep.obs)
+        env_action = decision.action
         if self.action_log is not None:
             self.action_log.append(env_action.copy())
         learns = self.step >= cfg.warmup_steps
@@ -290,35 +304,61 @@ class Trainer:
             result = self.env.step(env_action)
         next_vec, reward, terminated, truncated, info = result
         applied = np.asarray(info.get("applied_action", env_action), np.float32)
-        intervened = bool(info.get("intervened", intervened))
-        row = self.buffer.add(
-            ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened
-        )
-        if intervened and cfg.penalty is not None and ep.previous_row is not None:
-            self.buffer.set_reward(ep.previous_row, cfg.penalty(ep.speed))
-        self._record_critic_pair(learned_value, ep.state)
+        intervened = bool(info.get("intervened", decision.intervened))  # SafeSAC's shield, or SPAR's
+        self._store(ep, applied, reward, next_vec, terminated, info, intervened)
+        self._record_critic_sample(decision.value, ep)
 
         state = np.asarray(info["state"], np.float64)
         ep.env_actions.append(env_action.copy())
         ep.distance_m += float(np.linalg.norm(state[:2] - ep.state[:2]))
         ep.obs, ep.l, ep.speed, ep.state = next_vec, float(info["lx"]), float(info["speed"]), state
-        ep.previous_row, ep.reward, ep.length = row, ep.reward + reward, ep.length + 1
+        ep.reward, ep.length = ep.reward + reward, ep.length + 1
         ep.interventions += int(intervened)
+        ep.intervention_events += int(intervened and not ep.previous_intervened)
+        ep.previous_intervened = intervened
         if learns and not cfg.overlap_env_step:
             self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
         self.step += 1
         if terminated or truncated:
             self._end_episode(info)
 
-    def _record_critic_pair(self, learned_value: float, state: np.ndarray) -> None:
-        """(learned V_S, HJ value) at the state the action was chosen in, for the F1 scalar."""
-        if isinstance(self.learner, SPAR) and self.value is not None:
-            self._f1_pairs.append((learned_value, float(self.value.interpolate(state[None])[0])))
+    def _store(
+        self,
+        ep: Episode,
+        applied: np.ndarray,
+        reward: float,
+        next_vec: np.ndarray,
+        terminated: bool,
+        info: dict[str, Any],
+        intervened: bool,
+    ) -> None:
+        """Stores the transition (unless it is the safety policy's and those are not kept) and,
+        when this step starts an intervention (every intervened step with ``penalty_per="step"``),
+        writes the penalty over the previous transition of the episode."""
+        cfg = self.config
+        starts = intervened and (cfg.penalty_per == "step" or not ep.previous_intervened)
+        if starts and cfg.penalty is not None and ep.previous_row is not None:
+            self.buffer.set_reward(ep.previous_row, cfg.penalty(ep.speed))
+        ep.previous_row = None
+        if intervened and not cfg.store_interventions:
+            return
+        failure = bool(terminated and info["violation"])
+        ep.previous_row = self.buffer.add(
+            ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened, failure
+        )
+
+    def _record_critic_sample(self, learned_value: float, ep: Episode) -> None:
+        """(learned V_S, HJ value, speed, l) at the state the action was chosen in, for the
+        critic's F1 and the binned V_S - V_HJ (``hjspar.training.diagnostics``)."""
+        if math.isfinite(learned_value) and self.value is not None:
+            hj = float(self.value.interpolate(ep.state[None])[0])
+            self._critic_samples.append((learned_value, hj, ep.speed, ep.l))
 
     def _end_episode(self, info: dict[str, Any]) -> None:
         ep = self.episode
         violation = bool(info["violation"])
         self.totals["interventions"] += ep.interventions
+        self.totals["intervention_events"] += ep.intervention_events
         self.totals["violations"] += int(violation)
         self.totals["distance_m"] += ep.distance_m
         self.totals["episodes"] += 1
@@ -330,6 +370,7 @@ class Trainer:
             "ECP": ecp,
             "distance_m": ep.distance_m,
             "interventions": ep.interventions,
+            "intervention_events": ep.intervention_events,
             "violation": int(violation),
             "termination": info["termination"],
         }
@@ -344,50 +385,24 @@ class Trainer:
     # --- evaluation -----------------------------------------------------------------------------
 
     def evaluate(self) -> dict[str, Any] | None:
-        """One deterministic lap from the start line on the eval env; appends to eval.csv.
-        Returns None (nothing recorded) when Ctrl-C cuts it short."""
-        env = self.eval_env
-        obs, info = env.reset(seed=self.config.seed)
-        recorder = EpisodeRecorder()
-        recorder.start(info)
-        reward, length, interventions, distance = 0.0, 0, 0, 0.0
-        position = np.asarray(info["state"][:2], np.float64)
-        done = False
-        while not done:
-            vec = self.features.observation(obs)
-            if isinstance(self.learner, SPAR):
-                action, intervened, _ = self.learner.decide(
-                    vec, self.learner.performance.act_features(vec, True)
-                )
-            else:
-                action, intervened = self.learner.act_features(vec, deterministic=True), False
-            obs, r, terminated, truncated, info = env.step(action)
-            intervened = bool(info.get("intervened", intervened))
-            recorder.add(info)
-            new_position = np.asarray(info["state"][:2], np.float64)
-            distance += float(np.linalg.norm(new_position - position))
-            position = new_position
-            reward, length, interventions = reward + r, length + 1, interventions + int(intervened)
-            done = terminated or truncated
-            if self._stop_requested:
-                return None
-        metrics = recorder.metrics(env.unwrapped.centreline_points, env.unwrapped.track_length)
-        violation = int(bool(info["violation"]))
-        row: dict[str, Any] = {"step": self.step, **metrics}
+        """One deterministic lap from the start line on the eval env (``evaluation_lap``);
+        appends to eval.csv. Returns None (nothing recorded) when Ctrl-C cuts it short."""
+        lap = evaluation_lap(
+            self.eval_env, self.learner, self.config.seed, should_stop=lambda: self._stop_requested
+        )
+        if lap is None:
+            return None
+        totals = self.totals
+        row: dict[str, Any] = {k: v for k, v in lap.items() if k in EVAL_COLUMNS}
         row.update(
-            interventions_per_km=interventions_per_km(interventions, distance),
-            violations_per_km=violations_per_km(violation, distance),
-            interventions=interventions,
-            violation=violation,
-            distance_m=distance,
-            termination=info["termination"],
-            length=length,
-            **{"return": reward},
-            train_interventions_per_km=interventions_per_km(
-                self.totals["interventions"], self.totals["distance_m"]
+            step=self.step,
+            length=lap["steps"],
+            train_interventions_per_km=interventions_per_km(totals["interventions"], totals["distance_m"]),
+            train_intervention_events_per_km=interventions_per_km(
+                totals["intervention_events"], totals["distance_m"]
             ),
-            train_violations_per_km=violations_per_km(self.totals["violations"], self.totals["distance_m"]),
-            train_episodes=self.totals["episodes"],
+            train_violations_per_km=violations_per_km(totals["violations"], totals["distance_m"]),
+            train_episodes=totals["episodes"],
         )
         self.eval_rows.append(row)
         write_csv(self.rundir / "eval.csv", self.eval_rows, EVAL_COLUMNS)
@@ -412,19 +427,27 @@ class Trainer:
             {k: v for k, v in self.last_losses.items() if not k.startswith("safety")}, self.step, "losses/"
         )
         safety = {k: v for k, v in self.last_losses.items() if k.startswith("safety")}
-        if self._f1_pairs:
-            learned, hj = np.asarray(self._f1_pairs).T
+        if self._critic_samples:
+            learned, hj, speed, l = np.asarray(self._critic_samples).T
             margin = self.config.spar.margin
             scores = f1_scores(learned <= margin, hj <= margin)
             safety.update({f"critic_{k}": v for k, v in scores.items()})
             safety["critic_value_error"] = float(np.mean(np.abs(learned - hj)))
-            self._f1_pairs.clear()
+            self._log_critic_gap(learned - hj, speed, l)
+            self._critic_samples.clear()
         self.writer.scalars(safety, self.step, "safety/")
         self.writer.flush()
         status = {"episodes": self.totals["episodes"]}
         if self.eval_rows:
             status["eval_ECP"] = self.eval_rows[-1]["ECP"]
         return status
+
+    def _log_critic_gap(self, gap: np.ndarray, speed: np.ndarray, l: np.ndarray) -> None:
+        rows = binned_gap(gap, speed, SPEED_EDGES, self.step, "speed")
+        rows += binned_gap(gap, l, L_EDGES, self.step, "l")
+        self.gap_rows += rows
+        write_csv(self.rundir / "critic_gap.csv", self.gap_rows, GAP_COLUMNS)
+        self.writer.scalars({f"{r['by']}_{r['bin']}": r["gap_mean"] for r in rows}, self.step, "critic_gap/")
 
     # --- the loop -------------------------------------------------------------------------------
 

@@ -1,0 +1,56 @@
+"""The dueling critic's warm start: the nominal model's advantage and the action-gap diagnostic."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from hjspar.pretrain.critic import action_gap, hj_advantage
+
+
+def _states_on_track(value, count: int, rng: np.random.Generator) -> np.ndarray:
+    track = value.track
+    s = rng.uniform(0, track.length, count)
+    xy = track.position(s)
+    ahead = track.position(s + 1.0)
+    heading = np.arctan2(ahead[:, 1] - xy[:, 1], ahead[:, 0] - xy[:, 0])
+    normal = np.column_stack([-np.sin(heading), np.cos(heading)])
+    xy = xy + normal * rng.uniform(-3, 3, (count, 1))
+    return np.column_stack([xy, rng.uniform(2, 20, count), heading + rng.normal(0, 0.3, count)])
+
+
+def test_the_hj_advantage_is_never_positive_and_zero_at_the_safe_control(oval_value) -> None:
+    rng = np.random.default_rng(0)
+    states = _states_on_track(oval_value, 400, rng)
+    safe = oval_value.optimal_control(states).astype(np.float32)
+    random = rng.uniform(-1, 1, (400, 2)).astype(np.float32)
+    at_random, at_safe = hj_advantage(oval_value, states, random), hj_advantage(oval_value, states, safe)
+    assert np.all(at_random <= 1e-6) and np.mean(at_random < -1e-3) > 0.5
+    np.testing.assert_allclose(at_safe, 0.0, atol=1e-5)
+    # braking harder never helps where dV/dv > 0 (the value prefers speed), and vice versa
+    gradient = oval_value.gradient(states)
+    brake, drive = random.copy(), random.copy()
+    brake[:, 1], drive[:, 1] = -1.0, 1.0
+    prefers_speed = gradient[:, 2] > 1e-3
+    assert np.all(
+        hj_advantage(oval_value, states[prefers_speed], drive[prefers_speed])
+        >= hj_advantage(oval_value, states[prefers_speed], brake[prefers_speed]) - 1e-6
+    )
+
+
+def test_the_action_gap_tells_a_confounded_critic_from_a_sound_one() -> None:
+    """A critic that learned 'braking means unsafe' scores the braking HJ action below a random
+    one: its gap is negative; one that prefers the HJ action has a positive gap."""
+    obs = torch.zeros(500, 33)
+    hj_actions = torch.tensor([[0.0, -1.0]]).repeat(500, 1)  # the shield brakes
+
+    def confounded(x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        return 3.0 + u[:, 1]
+
+    def sound(x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        return 3.0 - (u - hj_actions[: len(u)]).square().sum(1)
+
+    bad = action_gap(confounded, obs, hj_actions, np.random.default_rng(0))
+    good = action_gap(sound, obs, hj_actions, np.random.default_rng(0))
+    assert bad["negative"] > 0.95 and bad["mean"] < 0
+    assert good["negative"] == 0.0 and good["mean"] > 0 and good["records"] == 500
