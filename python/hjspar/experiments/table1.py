@@ -10,9 +10,10 @@ Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
 
 A finished run writes ``result.json`` and is never recomputed. A table entry is, per seed, the
 mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
-evaluation laps), then mean and std over seeds. Interventions/km and violations/km are over the
-training episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the
-baselines, per kilometre of path driven.
+evaluation laps), then mean and std over seeds. Interventions/km (per intervened step and per
+intervention event, a maximal run of intervened steps) and violations/km are over the training
+episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the baselines, per
+kilometre of path driven; runs recorded before events were counted have no events column (n/a).
 """
 
 from __future__ import annotations
@@ -60,7 +61,19 @@ AGENTS: dict[str, tuple[str, str | None]] = {
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
 DEFAULT_AGENTS = ("random", "saferandom", "classical", "sac", "safesac", "spar")
-METRICS = ("ECP", "ED", "AATS", "ADE", "TrA", "TrE", "MS", "interventions_per_km", "violations_per_km")
+METRICS = (
+    "ECP",
+    "ED",
+    "AATS",
+    "ADE",
+    "TrA",
+    "TrE",
+    "MS",
+    "interventions_per_km",
+    "intervention_events_per_km",
+    "violations_per_km",
+    "stuck_share",
+)
 LAP_METRICS = METRICS[:7]
 BASELINE_EVALUATIONS = 3
 LAST_EVALUATIONS = 3
@@ -257,12 +270,17 @@ def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
 
 
 def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-    """The safety rates summed over episodes (``hjspar.metrics``' definitions)."""
+    """The safety rates summed over episodes (``hjspar.metrics``' definitions), and the share of
+    episodes that ended stuck or not progressing (a learner that stalls, not one that crashes)."""
     distance = sum(_number(r["distance_m"]) for r in rows)
     interventions = sum(_number(r["interventions"]) for r in rows)
+    events = sum(_number(r.get("intervention_events")) for r in rows)  # nan for older runs
     violations = sum(_number(r["violation"]) for r in rows)
+    stuck = sum(r.get("termination") in ("stuck", "not_progressing") for r in rows)
     return {
+        "stuck_share": stuck / len(rows) if rows else math.nan,
         "interventions_per_km": interventions_per_km(interventions, distance),
+        "intervention_events_per_km": interventions_per_km(events, distance),
         "violations_per_km": violations_per_km(violations, distance),
         "distance_m": distance,
     }
@@ -395,13 +413,14 @@ def _write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
     table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
     table4 = [
         "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
-        "| interventions/km | violations/km |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| interventions/km (steps) | interventions/km (events) | violations/km | episodes stuck |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
         cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
-        cells += [cell(r, "interventions_per_km", 2), cell(r, "violations_per_km", 2)]
+        cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
+        cells += [cell(r, "violations_per_km", 2), cell(r, "stuck_share", 2)]
         table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
     with atomic_write(out / "tables.md", "w") as f:
         f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
