@@ -37,45 +37,59 @@ if(NOT OpenMP_CXX_FOUND)
   message(WARNING "OpenMP not found: hjspar builds single-threaded")
 endif()
 
-file(GLOB HJSPAR_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/src/*.cpp)
-add_library(hjspar_core STATIC ${HJSPAR_CORE_SOURCES})
-target_include_directories(hjspar_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
-target_link_libraries(hjspar_core PUBLIC Eigen3::Eigen)
+# Compile flags and OpenMP shared by every part of the core and what links it (bindings, bench).
+add_library(hjspar_options INTERFACE)
 if(OpenMP_CXX_FOUND)
-  target_link_libraries(hjspar_core PUBLIC OpenMP::OpenMP_CXX)
+  target_link_libraries(hjspar_options INTERFACE OpenMP::OpenMP_CXX)
 endif()
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(hjspar_core PUBLIC -O3 -fno-math-errno -Wall -Wextra)
+  target_compile_options(hjspar_options INTERFACE -O3 -fno-math-errno -Wall -Wextra)
   if(HJSPAR_NATIVE_ARCH)
     include(CheckCXXCompilerFlag)
     check_cxx_compiler_flag(-march=native HJSPAR_HAS_MARCH_NATIVE)
     if(HJSPAR_HAS_MARCH_NATIVE)
-      target_compile_options(hjspar_core PUBLIC -march=native)
+      target_compile_options(hjspar_options INTERFACE -march=native)
     endif()
     # 256-bit vectors: the solver's lines are short (tens of nodes), and on AVX-512 machines
     # 512-bit loops spend more in their remainders than they gain (measured in bench/).
     check_cxx_compiler_flag(-mprefer-vector-width=256 HJSPAR_HAS_PREFER_256)
     if(HJSPAR_HAS_PREFER_256)
-      target_compile_options(hjspar_core PUBLIC -mprefer-vector-width=256)
+      target_compile_options(hjspar_options INTERFACE -mprefer-vector-width=256)
     endif()
   endif()
 endif()
 
+# The C++ core in three layers, each a static library that links only the one below it:
+# hjspar_solver (grids, dynamics, schemes, the level-set solve, interpolation)
+#   <- hjspar_track (track geometry, segments, the circuit value lookup)
+#   <- hjspar_sim (cars, scenery, camera, L2R race rules).
+add_subdirectory(cpp/solver)
+add_subdirectory(cpp/track)
+add_subdirectory(cpp/sim)
+
 if(HJSPAR_BUILD_PYTHON)
   find_package(pybind11 CONFIG REQUIRED)
-  file(GLOB HJSPAR_BINDING_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cpp/bindings/*.cpp)
-  pybind11_add_module(_core ${HJSPAR_BINDING_SOURCES})
-  target_link_libraries(_core PRIVATE hjspar_core)
+  pybind11_add_module(_core
+    cpp/bindings/module.cpp
+    cpp/bindings/register_dynamics.cpp
+    cpp/bindings/register_grid.cpp
+    cpp/bindings/register_sim.cpp
+    cpp/bindings/register_solver.cpp
+    cpp/bindings/register_track.cpp
+    cpp/bindings/register_track_value.cpp
+    cpp/bindings/register_vehicle.cpp)
+  target_link_libraries(_core PRIVATE hjspar_solver hjspar_track hjspar_sim)
   install(TARGETS _core LIBRARY DESTINATION hjspar)
   # The bundled circuits travel inside the package (hjspar.tracks looks there first).
   install(DIRECTORY track_data/ DESTINATION hjspar/track_data FILES_MATCHING PATTERN "*.csv" PATTERN "*.md")
 endif()
 
 if(HJSPAR_BUILD_BENCH)
-  file(GLOB HJSPAR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cpp)
-  foreach(src ${HJSPAR_BENCH_SOURCES})
-    get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src})
-    target_link_libraries(${name} PRIVATE hjspar_core)
-  endforeach()
+  # Each benchmark links only the layer it measures.
+  add_executable(solver_bench bench/solver_bench.cpp)
+  target_link_libraries(solver_bench PRIVATE hjspar_solver)
+  add_executable(track_bench bench/track_bench.cpp)
+  target_link_libraries(track_bench PRIVATE hjspar_track)
+  add_executable(sim_bench bench/sim_bench.cpp)
+  target_link_libraries(sim_bench PRIVATE hjspar_sim)
 endif()

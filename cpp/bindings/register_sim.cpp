@@ -42,7 +42,7 @@ T* optional_output(py::object& a, const std::vector<py::ssize_t>& shape, const c
 }
 
 void bind_car(py::module_& m) {
-  py::class_<CarParams> params(m, "CarParams", "Parameters of the dynamic car (cpp/include/hjspar/car_params.hpp)");
+  py::class_<CarParams> params(m, "CarParams", "Parameters of the dynamic car (cpp/sim/include/hjspar/car_params.hpp)");
   params.def(py::init<>()).def("validate", &CarParams::validate);
 #define HJSPAR_FIELD(name) params.def_readwrite(#name, &CarParams::name);
   HJSPAR_FIELD(mass) HJSPAR_FIELD(yaw_inertia) HJSPAR_FIELD(cg_to_front) HJSPAR_FIELD(cg_height)
@@ -124,7 +124,7 @@ void bind_car(py::module_& m) {
 }
 
 void bind_scene(py::module_& m) {
-  py::class_<SceneOptions> opts(m, "SceneOptions", "What the scenery looks like (cpp/include/hjspar/scene.hpp)");
+  py::class_<SceneOptions> opts(m, "SceneOptions", "What the scenery looks like (cpp/sim/include/hjspar/scene.hpp)");
   opts.def(py::init<>()).def("validate", &SceneOptions::validate);
 #define HJSPAR_FIELD(name) opts.def_readwrite(#name, &SceneOptions::name);
   HJSPAR_FIELD(resolution) HJSPAR_FIELD(edge_line_width) HJSPAR_FIELD(curb_width) HJSPAR_FIELD(curb_min_curvature)
@@ -175,7 +175,7 @@ void bind_scene(py::module_& m) {
 }
 
 void bind_camera(py::module_& m) {
-  py::class_<CameraOptions> opts(m, "CameraOptions", "The front camera (cpp/include/hjspar/camera.hpp)");
+  py::class_<CameraOptions> opts(m, "CameraOptions", "The front camera (cpp/sim/include/hjspar/camera.hpp)");
   opts.def(py::init<>()).def("validate", &CameraOptions::validate);
 #define HJSPAR_FIELD(name) opts.def_readwrite(#name, &CameraOptions::name);
   HJSPAR_FIELD(width) HJSPAR_FIELD(height) HJSPAR_FIELD(fov_deg) HJSPAR_FIELD(forward) HJSPAR_FIELD(mount_height)
@@ -260,7 +260,7 @@ void bind_race(py::module_& m) {
       .value("stuck", Termination::kStuck)
       .value("not_progressing", Termination::kNotProgressing);
 
-  py::class_<RaceConfig> cfg(m, "RaceConfig", "The L2R episode's constants (cpp/include/hjspar/race.hpp)");
+  py::class_<RaceConfig> cfg(m, "RaceConfig", "The L2R episode's constants (cpp/sim/include/hjspar/race.hpp)");
   cfg.def(py::init<>())
       .def("validate", &RaceConfig::validate)
       .def_property(

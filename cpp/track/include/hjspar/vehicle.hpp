@@ -1,5 +1,7 @@
 // The one place for the car constants that the HJ nominal model and the simulator share
-// (shared/L2R_TASK.md, "hjspar's choices" and "Car, actions, control rate").
+// (shared/L2R_TASK.md, "hjspar's choices" and "Car, actions, control rate"). It sits in the track
+// layer, the lowest that uses it: the circuit value lookup (track_value.hpp) answers its safe
+// control in the simulator's normalised action units.
 #pragma once
 
 namespace hjspar::vehicle {

@@ -1,0 +1,9 @@
+# hjspar_solver: the level-set solver on its own (no track, no simulator).
+add_library(hjspar_solver STATIC
+  src/grid.cpp
+  src/solver.cpp
+  src/solver_double_integrator.cpp
+  src/solver_dubins_car.cpp
+  src/solver_kinematic_car.cpp)
+target_include_directories(hjspar_solver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(hjspar_solver PUBLIC hjspar_options)
