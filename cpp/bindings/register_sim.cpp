@@ -8,7 +8,6 @@
 #include "hjspar/car.hpp"
 #include "hjspar/race.hpp"
 #include "hjspar/scene.hpp"
-#include "hjspar/vehicle.hpp"
 #include "register.hpp"
 
 namespace hjspar::bindings {
@@ -89,26 +88,12 @@ void bind_car(py::module_& m) {
             if (actions.ndim() != 2 || actions.shape(1) != 2)
               throw py::value_error("actions: expected an array of shape (N, 2)");
             const py::ssize_t n = actions.shape(0);
-            const double* a = actions.data();
-            for (py::ssize_t i = 0; i < n; ++i) {
-              try {
-                validate_action(a[2 * i], a[2 * i + 1]);
-              } catch (const ActionError& e) {
-                throw ActionError("actions row " + std::to_string(i) + ": " + e.what());
-              }
-            }
             CArray<double> out({n, static_cast<py::ssize_t>(4)});
+            const double* a = actions.data();
             double* o = out.mutable_data();
             {
               py::gil_scoped_release release;
-              for (py::ssize_t i = 0; i < n; ++i) {
-                car.step(a[2 * i], a[2 * i + 1]);
-                const CarState& s = car.state();
-                o[4 * i] = s.x;
-                o[4 * i + 1] = s.y;
-                o[4 * i + 2] = s.speed();
-                o[4 * i + 3] = s.psi;
-              }
+              car.rollout(a, n, o);
             }
             return out;
           },
@@ -161,11 +146,7 @@ void bind_scene(py::module_& m) {
             std::uint8_t* p = out.mutable_data();
             {
               py::gil_scoped_release release;
-              render_birdseye(s, cx, cy, mpp, width, height, p);
-              const std::uint32_t colours[3] = {pack_rgb(30, 110, 230), pack_rgb(240, 170, 20), pack_rgb(200, 40, 200)};
-              for (std::size_t i = 0; i < cars.size(); ++i)
-                draw_car_footprint(cx, cy, mpp, width, height, cars[i][0], cars[i][1], cars[i][2],
-                                   vehicle::kFootprintLength, vehicle::kFootprintWidth, colours[i % 3], p);
+              render_birdseye_with_cars(s, cx, cy, mpp, width, height, cars, p);
             }
             return out;
           },

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "hjspar/camera.hpp"
+#include "hjspar/vehicle.hpp"
 
 namespace hjspar {
 
@@ -56,6 +57,16 @@ void draw_car_footprint(double centre_x, double centre_y, double metres_per_pixe
       p[2] = static_cast<std::uint8_t>(((colour >> 16) & 255) * shade);
     }
   }
+}
+
+void render_birdseye_with_cars(const TrackScene& scene, double centre_x, double centre_y, double metres_per_pixel,
+                               int width, int height, const std::vector<std::array<double, 3>>& cars,
+                               std::uint8_t* rgb) {
+  render_birdseye(scene, centre_x, centre_y, metres_per_pixel, width, height, rgb);
+  const std::uint32_t colours[3] = {pack_rgb(30, 110, 230), pack_rgb(240, 170, 20), pack_rgb(200, 40, 200)};
+  for (std::size_t i = 0; i < cars.size(); ++i)
+    draw_car_footprint(centre_x, centre_y, metres_per_pixel, width, height, cars[i][0], cars[i][1], cars[i][2],
+                       vehicle::kFootprintLength, vehicle::kFootprintWidth, colours[i % 3], rgb);
 }
 
 }  // namespace hjspar

@@ -1,4 +1,4 @@
-// Car: the model-independent part (action checks, reset, dispatch, L2R telemetry).
+// Car: the model-independent part (action checks, reset, dispatch, rollouts, L2R telemetry).
 #include "hjspar/car.hpp"
 
 #include <cmath>
@@ -65,6 +65,23 @@ void Car::step(double steer, double accel) {
     detail::step_dynamic(params_, wheel_angle, acceleration, state_);
   ++steps_;
   state_.time = static_cast<double>(steps_) * vehicle::kControlPeriod;
+}
+
+void Car::rollout(const double* actions, std::int64_t n, double* states) {
+  for (std::int64_t i = 0; i < n; ++i) {
+    try {
+      validate_action(actions[2 * i], actions[2 * i + 1]);
+    } catch (const ActionError& e) {
+      throw ActionError("actions row " + std::to_string(i) + ": " + e.what());
+    }
+  }
+  for (std::int64_t i = 0; i < n; ++i) {
+    step(actions[2 * i], actions[2 * i + 1]);
+    states[4 * i] = state_.x;
+    states[4 * i + 1] = state_.y;
+    states[4 * i + 2] = state_.speed();
+    states[4 * i + 3] = state_.psi;
+  }
 }
 
 void Car::l2r_state(double track_id, float* out) const {

@@ -1,7 +1,9 @@
 // A bird's-eye view of the scene for people (the env's `rgb_array` render and episode videos).
 #pragma once
 
+#include <array>
 #include <cstdint>
+#include <vector>
 
 #include "hjspar/scene.hpp"
 
@@ -17,5 +19,11 @@ void render_birdseye(const TrackScene& scene, double centre_x, double centre_y, 
 void draw_car_footprint(double centre_x, double centre_y, double metres_per_pixel, int width, int height, double x,
                         double y, double psi, double length, double car_width, std::uint32_t colour,
                         std::uint8_t* rgb);
+
+// render_birdseye, then the footprint (vehicle.hpp's length and width) of each car given as
+// (x, y, psi), in order, coloured blue, orange, magenta, blue, ... so later cars draw on top.
+void render_birdseye_with_cars(const TrackScene& scene, double centre_x, double centre_y, double metres_per_pixel,
+                               int width, int height, const std::vector<std::array<double, 3>>& cars,
+                               std::uint8_t* rgb);
 
 }  // namespace hjspar

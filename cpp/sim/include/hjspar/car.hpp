@@ -17,6 +17,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <stdexcept>
 #include <string>
 
@@ -63,6 +64,10 @@ class Car {
   void reset(double x, double y, double psi, double speed = 0.0);
   // One control period with the normalised action; throws ActionError on NaN or |value| > 1.
   void step(double steer, double accel);
+  // Steps through n actions (row i: actions[2i] steer, actions[2i + 1] accel) and writes the
+  // state after each step to states[4i .. 4i + 3] as (x, y, speed, psi). Every row is checked
+  // before the first step: a bad one throws ActionError naming its row and leaves the car as it was.
+  void rollout(const double* actions, std::int64_t n, double* states);
 
   const CarState& state() const { return state_; }
   CarModel model() const { return model_; }
