@@ -54,8 +54,8 @@ struct Preset {
   hjspar::UpwindScheme scheme;
   int rk_order;
 };
-constexpr Preset kPresets[] = {{"low", hjspar::UpwindScheme::FirstOrder, 1},
-                               {"very_high", hjspar::UpwindScheme::WENO5, 3}};
+constexpr Preset kPresets[] = {{"low", hjspar::UpwindScheme::kFirstOrder, 1},
+                               {"very_high", hjspar::UpwindScheme::kWENO5, 3}};
 
 // l at every node of the grid, from a function of the node's coordinates.
 std::vector<float> sample(const hjspar::Grid& g, const std::function<double(const std::vector<double>&)>& f) {
@@ -118,9 +118,9 @@ bool bench(const std::string& name, const Dyn& dyn, const hjspar::Grid& g, const
   hjspar::SolverConfig cfg;
   cfg.upwind = preset.scheme;
   cfg.rk_order = preset.rk_order;
-  cfg.dissipation = hjspar::Dissipation::Global;
+  cfg.dissipation = hjspar::Dissipation::kGlobal;
   cfg.cfl = 0.75;
-  cfg.avoid = hjspar::AvoidMode::MinHamiltonian;
+  cfg.avoid = hjspar::AvoidMode::kMinHamiltonian;
 
   std::vector<float> reference(g.size()), out(g.size());
   double reference_s = 0;

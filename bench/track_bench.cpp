@@ -81,8 +81,8 @@ int main(int argc, char** argv) {
   const hjspar::Track track = hjspar::Track::from_csv(path);
   const double build_ms = std::chrono::duration<double, std::milli>(Clock::now() - build_start).count();
   std::printf("%s: %.1f m, %zu points, %zu + %zu boundary vertices, tolerance %.2e m, built in %.1f ms\n",
-              path.c_str(), track.length(), track.points().size(), track.boundary(hjspar::Side::Left).size(),
-              track.boundary(hjspar::Side::Right).size(), track.distance_tolerance(), build_ms);
+              path.c_str(), track.length(), track.points().size(), track.boundary(hjspar::Side::kLeft).size(),
+              track.boundary(hjspar::Side::kRight).size(), track.distance_tolerance(), build_ms);
 
   std::printf("%zu queries per case; ns per query, CPU time (wall-clock in brackets)\n", n);
   std::printf("%-28s %-7s %24s %24s\n", "points", "order", "signed_distance", "project");

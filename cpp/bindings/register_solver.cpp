@@ -122,20 +122,20 @@ py::array_t<double> interpolate_any(const Grid& grid, const py::array& values, c
 
 void register_solver(py::module_& m) {
   py::enum_<UpwindScheme>(m, "UpwindScheme")
-      .value("first_order", UpwindScheme::FirstOrder)
-      .value("eno2", UpwindScheme::ENO2)
-      .value("weno3", UpwindScheme::WENO3)
-      .value("weno5", UpwindScheme::WENO5);
-  py::enum_<Dissipation>(m, "Dissipation").value("global_", Dissipation::Global).value("local", Dissipation::Local);
+      .value("first_order", UpwindScheme::kFirstOrder)
+      .value("eno2", UpwindScheme::kENO2)
+      .value("weno3", UpwindScheme::kWENO3)
+      .value("weno5", UpwindScheme::kWENO5);
+  py::enum_<Dissipation>(m, "Dissipation").value("global_", Dissipation::kGlobal).value("local", Dissipation::kLocal);
   py::enum_<AvoidMode>(m, "AvoidMode")
-      .value("min_with_l", AvoidMode::MinWithL)
-      .value("min_hamiltonian", AvoidMode::MinHamiltonian)
-      .value("none", AvoidMode::None);
+      .value("min_with_l", AvoidMode::kMinWithL)
+      .value("min_hamiltonian", AvoidMode::kMinHamiltonian)
+      .value("none", AvoidMode::kNone);
   py::enum_<StopReason>(m, "StopReason")
-      .value("horizon", StopReason::Horizon)
-      .value("converged", StopReason::Converged)
-      .value("max_horizon", StopReason::MaxHorizon)
-      .value("cancelled", StopReason::Cancelled);
+      .value("horizon", StopReason::kHorizon)
+      .value("converged", StopReason::kConverged)
+      .value("max_horizon", StopReason::kMaxHorizon)
+      .value("cancelled", StopReason::kCancelled);
 
   py::class_<SolverConfig>(m, "SolverConfig")
       .def(py::init<>())

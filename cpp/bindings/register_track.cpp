@@ -54,8 +54,8 @@ Doubles polyline_array(const std::vector<PolylineVertex>& poly) {
 }
 
 Side side_from(const std::string& name) {
-  if (name == "left") return Side::Left;
-  if (name == "right") return Side::Right;
+  if (name == "left") return Side::kLeft;
+  if (name == "right") return Side::kRight;
   throw py::value_error("side: expected 'left' or 'right', got '" + name + "'");
 }
 

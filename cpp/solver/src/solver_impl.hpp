@@ -198,7 +198,7 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
 #pragma omp simd
   for (int64_t c = 0; c < n_pad; ++c) {
     const auto x = ctx.node(c);
-    if constexpr (Diss == Dissipation::Local) {
+    if constexpr (Diss == Dissipation::kLocal) {
       dyn.max_abs_partials(x, LocalBound<T, -1>{minus, plus, m, c}, LocalBound<T, 1>{minus, plus, m, c},
                            StridedWrite<T>{alpha, m, c});
     } else {
@@ -207,9 +207,9 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
     // H at the mean costate plus the dissipation sum_k alpha_k (D+ - D-) / 2.
     T rate = dyn.hamiltonian(x, MeanCostate<T>{minus, plus, m, c});
     for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * (T(0.5) * (plus[k * m + c] - minus[k * m + c]));
-    if constexpr (Avoid == AvoidMode::MinHamiltonian) rate = std::min(rate, T(0));
+    if constexpr (Avoid == AvoidMode::kMinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
-    if constexpr (Final && Avoid == AvoidMode::MinWithL) {
+    if constexpr (Final && Avoid == AvoidMode::kMinWithL) {
       const T obstacle = l[c];
       v = v < obstacle ? v : obstacle;
     }
@@ -445,21 +445,21 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
       ++report.steps;
       report.last_change_rate = double(change) / dt;
       if (progress && !progress(tau, report.last_change_rate)) {
-        report.reason = StopReason::Cancelled;
+        report.reason = StopReason::kCancelled;
         report.final_time = tau;
         return report;
       }
       if (converge && tau - snapshot_time >= cfg.convergence_window * (1 - 1e-9)) {
         report.last_change_rate = double(max_abs_difference(u.data(), snapshot.data(), size, T(cfg.convergence_floor))) / (tau - snapshot_time);
         if (report.last_change_rate < cfg.convergence_tolerance) {
-          report.reason = StopReason::Converged;
+          report.reason = StopReason::kConverged;
           break;
         }
         std::copy(u.begin(), u.begin() + size, snapshot.begin());
         snapshot_time = tau;
       }
       if (converge && tau >= cfg.max_horizon) {
-        report.reason = StopReason::MaxHorizon;
+        report.reason = StopReason::kMaxHorizon;
         break;
       }
     }
@@ -473,10 +473,10 @@ template <class Dyn, class T, class Scheme, Dissipation Diss>
 SolveReport dispatch_avoid(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& hs,
                            const SolverConfig& cfg, T* out, const ProgressCallback& pr) {
   switch (cfg.avoid) {
-    case AvoidMode::MinWithL: return run<Dyn, T, Scheme, Diss, AvoidMode::MinWithL>(dyn, g, l, hs, cfg, out, pr);
-    case AvoidMode::MinHamiltonian:
-      return run<Dyn, T, Scheme, Diss, AvoidMode::MinHamiltonian>(dyn, g, l, hs, cfg, out, pr);
-    case AvoidMode::None: return run<Dyn, T, Scheme, Diss, AvoidMode::None>(dyn, g, l, hs, cfg, out, pr);
+    case AvoidMode::kMinWithL: return run<Dyn, T, Scheme, Diss, AvoidMode::kMinWithL>(dyn, g, l, hs, cfg, out, pr);
+    case AvoidMode::kMinHamiltonian:
+      return run<Dyn, T, Scheme, Diss, AvoidMode::kMinHamiltonian>(dyn, g, l, hs, cfg, out, pr);
+    case AvoidMode::kNone: return run<Dyn, T, Scheme, Diss, AvoidMode::kNone>(dyn, g, l, hs, cfg, out, pr);
   }
   throw std::invalid_argument("solver: unknown avoid mode");
 }
@@ -484,9 +484,9 @@ SolveReport dispatch_avoid(const Dyn& dyn, const Grid& g, const T* l, const std:
 template <class Dyn, class T, class Scheme>
 SolveReport dispatch_dissipation(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& hs,
                                  const SolverConfig& cfg, T* out, const ProgressCallback& pr) {
-  if (cfg.dissipation == Dissipation::Local)
-    return dispatch_avoid<Dyn, T, Scheme, Dissipation::Local>(dyn, g, l, hs, cfg, out, pr);
-  return dispatch_avoid<Dyn, T, Scheme, Dissipation::Global>(dyn, g, l, hs, cfg, out, pr);
+  if (cfg.dissipation == Dissipation::kLocal)
+    return dispatch_avoid<Dyn, T, Scheme, Dissipation::kLocal>(dyn, g, l, hs, cfg, out, pr);
+  return dispatch_avoid<Dyn, T, Scheme, Dissipation::kGlobal>(dyn, g, l, hs, cfg, out, pr);
 }
 
 inline void validate(const Grid& g, int state_dim, const std::vector<double>& horizons, const SolverConfig& cfg) {
@@ -514,15 +514,15 @@ SolveReport solve(const Dynamics& dynamics, const Grid& grid, const T* l, const 
                   const SolverConfig& config, T* out, const ProgressCallback& progress) {
   detail::validate(grid, Dynamics::kStateDim, horizons, config);
   switch (config.upwind) {
-    case UpwindScheme::FirstOrder:
+    case UpwindScheme::kFirstOrder:
       return detail::dispatch_dissipation<Dynamics, T, FirstOrderScheme>(dynamics, grid, l, horizons, config, out,
                                                                          progress);
-    case UpwindScheme::ENO2:
+    case UpwindScheme::kENO2:
       return detail::dispatch_dissipation<Dynamics, T, ENO2Scheme>(dynamics, grid, l, horizons, config, out, progress);
-    case UpwindScheme::WENO3:
+    case UpwindScheme::kWENO3:
       return detail::dispatch_dissipation<Dynamics, T, WENO3Scheme>(dynamics, grid, l, horizons, config, out,
                                                                     progress);
-    case UpwindScheme::WENO5:
+    case UpwindScheme::kWENO5:
       return detail::dispatch_dissipation<Dynamics, T, WENO5Scheme>(dynamics, grid, l, horizons, config, out,
                                                                     progress);
   }

@@ -132,11 +132,11 @@ struct Track::Impl {
   double width(Side side, double s) const {
     double u = 0;
     const int i = width_knots.locate(s, &u);
-    return (side == Side::Left ? width_left : width_right)[static_cast<std::size_t>(i)].value(u);
+    return (side == Side::kLeft ? width_left : width_right)[static_cast<std::size_t>(i)].value(u);
   }
   Vec2 edge(Side side, double s) const {
     const CurveSample c = curve.at_s(s);
-    const double w = side == Side::Left ? width(Side::Left, s) : -width(Side::Right, s);
+    const double w = side == Side::kLeft ? width(Side::kLeft, s) : -width(Side::kRight, s);
     return {c.x - w * c.dy, c.y + w * c.dx};
   }
 
@@ -235,10 +235,10 @@ void Track::Impl::check_folds() const {
   // An edge offset by w from a centreline of radius r < w on that side turns back on itself.
   for (const PolylineVertex& v : centre) {
     const double kappa = curve.at_t(curve.t_of_s(v.s)).curvature();
-    for (const Side side : {Side::Left, Side::Right}) {
-      const double inward = side == Side::Left ? kappa : -kappa, w = width(side, v.s);
+    for (const Side side : {Side::kLeft, Side::kRight}) {
+      const double inward = side == Side::kLeft ? kappa : -kappa, w = width(side, v.s);
       if (inward * w < 1) continue;
-      const char* name = side == Side::Left ? "left" : "right";
+      const char* name = side == Side::kLeft ? "left" : "right";
       throw TrackError(where(row_at(v.s)) + ": the " + name + " boundary folds over itself at s = " + format(v.s, 1) +
                        " m: the centreline's radius there (" + format(1 / inward, 2) + " m) is smaller than the " +
                        name + " width (" + format(w, 2) + " m), a corner tighter than the track is wide");
@@ -248,8 +248,8 @@ void Track::Impl::check_folds() const {
 
 void Track::Impl::build_edges(const std::vector<double>& breaks) {
   PolylineSampler sampler;
-  left = sampler.sample([this](double s) { return edge(Side::Left, s); }, breaks, curve.length());
-  right = sampler.sample([this](double s) { return edge(Side::Right, s); }, breaks, curve.length());
+  left = sampler.sample([this](double s) { return edge(Side::kLeft, s); }, breaks, curve.length());
+  right = sampler.sample([this](double s) { return edge(Side::kRight, s); }, breaks, curve.length());
   tolerance = sampler.deviation();
   left_normals = vertex_normals(left);
   right_normals = vertex_normals(right);
@@ -297,7 +297,7 @@ void Track::Impl::check_crossings() const {
     throw TrackError(source + ": the left and right boundaries cross " + at +
                      ": two parts of the track overlap, or the centreline doubles back");
   const double apart = std::min(std::abs(si - sj), curve.length() - std::abs(si - sj));
-  const double wide = width(Side::Left, si) + width(Side::Right, si);
+  const double wide = width(Side::kLeft, si) + width(Side::kRight, si);
   const char* name = i < n_left ? "left" : "right";
   throw TrackError(source + ": the " + name + " boundary crosses itself " + at + ": " +
                    (apart < 4 * wide ? "a corner tighter than the track is wide" : "two parts of the track overlap"));
@@ -349,8 +349,8 @@ void Track::position(double s, double* x, double* y) const {
 
 double Track::heading(double s) const { return impl_->curve.at_t(impl_->curve.t_of_s(s)).heading(); }
 double Track::curvature(double s) const { return impl_->curve.at_t(impl_->curve.t_of_s(s)).curvature(); }
-double Track::width_left(double s) const { return impl_->width(Side::Left, impl_->curve.wrap_s(s)); }
-double Track::width_right(double s) const { return impl_->width(Side::Right, impl_->curve.wrap_s(s)); }
+double Track::width_left(double s) const { return impl_->width(Side::kLeft, impl_->curve.wrap_s(s)); }
+double Track::width_right(double s) const { return impl_->width(Side::kRight, impl_->curve.wrap_s(s)); }
 
 TrackProjection Track::project(double x, double y) const {
   const Impl& m = *impl_;
@@ -444,7 +444,7 @@ const std::vector<TrackPoint>& Track::points() const { return impl_->points; }
 const std::string& Track::source() const { return impl_->source; }
 const std::vector<PolylineVertex>& Track::centreline() const { return impl_->centre; }
 const std::vector<PolylineVertex>& Track::boundary(Side side) const {
-  return side == Side::Left ? impl_->left : impl_->right;
+  return side == Side::kLeft ? impl_->left : impl_->right;
 }
 double Track::distance_tolerance() const { return impl_->tolerance; }
 

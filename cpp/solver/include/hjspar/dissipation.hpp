@@ -5,8 +5,8 @@
 namespace hjspar {
 
 enum class Dissipation {
-  Global,  // alpha_i = max over the whole grid of the dynamics' bound on |dH/dp_i|
-  Local,   // alpha_i = that bound at the node itself (less smearing, same stability)
+  kGlobal,  // alpha_i = max over the whole grid of the dynamics' bound on |dH/dp_i|
+  kLocal,   // alpha_i = that bound at the node itself (less smearing, same stability)
 };
 
 }  // namespace hjspar

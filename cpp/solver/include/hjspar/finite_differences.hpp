@@ -20,7 +20,7 @@
 
 namespace hjspar {
 
-enum class UpwindScheme { FirstOrder, ENO2, WENO3, WENO5 };
+enum class UpwindScheme { kFirstOrder, kENO2, kWENO3, kWENO5 };
 
 template <class T>
 struct InterfaceDerivatives {

@@ -17,17 +17,17 @@
 namespace hjspar {
 
 enum class AvoidMode {
-  MinWithL,          // V <- min(V, l) after each step (Eq. 3)
-  MinHamiltonian,    // dV/dtau = min(H, 0) (hj_reachability's backwards_reachable_tube)
-  None,              // plain backward reachable set of the running value, no obstacle term
+  kMinWithL,          // V <- min(V, l) after each step (Eq. 3)
+  kMinHamiltonian,    // dV/dtau = min(H, 0) (hj_reachability's backwards_reachable_tube)
+  kNone,              // plain backward reachable set of the running value, no obstacle term
 };
 
 struct SolverConfig {
-  UpwindScheme upwind = UpwindScheme::WENO5;
+  UpwindScheme upwind = UpwindScheme::kWENO5;
   int rk_order = 3;
-  Dissipation dissipation = Dissipation::Global;
+  Dissipation dissipation = Dissipation::kGlobal;
   double cfl = 0.75;
-  AvoidMode avoid = AvoidMode::MinWithL;
+  AvoidMode avoid = AvoidMode::kMinWithL;
   // Convergence (when the last requested horizon is infinite): every `convergence_window`
   // seconds of look-back, compare V with its value one window earlier; stop once
   // max |dV| / dtau over the window is below the tolerance (value units per second). A window,
@@ -43,10 +43,10 @@ struct SolverConfig {
   double max_horizon = 100.0;
 };
 
-enum class StopReason { Horizon, Converged, MaxHorizon, Cancelled };
+enum class StopReason { kHorizon, kConverged, kMaxHorizon, kCancelled };
 
 struct SolveReport {
-  StopReason reason = StopReason::Horizon;
+  StopReason reason = StopReason::kHorizon;
   double final_time = 0.0;     // look-back time reached
   int64_t steps = 0;           // time steps taken (each of rk_order sweeps)
   double last_change_rate = 0; // max |dV| / dtau over the last step (or window, if converging)

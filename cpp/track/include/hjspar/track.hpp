@@ -33,7 +33,7 @@ struct TrackPoint {
 };
 
 // Which edge of the track, relative to the race direction.
-enum class Side { Left, Right };
+enum class Side { kLeft, kRight };
 
 // A vertex of a dense polyline along the track: the arc length s of the centreline point it
 // belongs to, and its position.
