@@ -8,7 +8,6 @@
 #include "hjspar/car.hpp"
 #include "hjspar/race.hpp"
 #include "hjspar/scene.hpp"
-#include "hjspar/vehicle.hpp"
 #include "register.hpp"
 
 namespace hjspar::bindings {
@@ -42,7 +41,7 @@ T* optional_output(py::object& a, const std::vector<py::ssize_t>& shape, const c
 }
 
 void bind_car(py::module_& m) {
-  py::class_<CarParams> params(m, "CarParams", "Parameters of the dynamic car (cpp/include/hjspar/car_params.hpp)");
+  py::class_<CarParams> params(m, "CarParams", "Parameters of the dynamic car (cpp/sim/include/hjspar/car_params.hpp)");
   params.def(py::init<>()).def("validate", &CarParams::validate);
 #define HJSPAR_FIELD(name) params.def_readwrite(#name, &CarParams::name);
   HJSPAR_FIELD(mass) HJSPAR_FIELD(yaw_inertia) HJSPAR_FIELD(cg_to_front) HJSPAR_FIELD(cg_height)
@@ -89,26 +88,12 @@ void bind_car(py::module_& m) {
             if (actions.ndim() != 2 || actions.shape(1) != 2)
               throw py::value_error("actions: expected an array of shape (N, 2)");
             const py::ssize_t n = actions.shape(0);
-            const double* a = actions.data();
-            for (py::ssize_t i = 0; i < n; ++i) {
-              try {
-                validate_action(a[2 * i], a[2 * i + 1]);
-              } catch (const ActionError& e) {
-                throw ActionError("actions row " + std::to_string(i) + ": " + e.what());
-              }
-            }
             CArray<double> out({n, static_cast<py::ssize_t>(4)});
+            const double* a = actions.data();
             double* o = out.mutable_data();
             {
               py::gil_scoped_release release;
-              for (py::ssize_t i = 0; i < n; ++i) {
-                car.step(a[2 * i], a[2 * i + 1]);
-                const CarState& s = car.state();
-                o[4 * i] = s.x;
-                o[4 * i + 1] = s.y;
-                o[4 * i + 2] = s.speed();
-                o[4 * i + 3] = s.psi;
-              }
+              car.rollout(a, n, o);
             }
             return out;
           },
@@ -124,7 +109,7 @@ void bind_car(py::module_& m) {
 }
 
 void bind_scene(py::module_& m) {
-  py::class_<SceneOptions> opts(m, "SceneOptions", "What the scenery looks like (cpp/include/hjspar/scene.hpp)");
+  py::class_<SceneOptions> opts(m, "SceneOptions", "What the scenery looks like (cpp/sim/include/hjspar/scene.hpp)");
   opts.def(py::init<>()).def("validate", &SceneOptions::validate);
 #define HJSPAR_FIELD(name) opts.def_readwrite(#name, &SceneOptions::name);
   HJSPAR_FIELD(resolution) HJSPAR_FIELD(edge_line_width) HJSPAR_FIELD(curb_width) HJSPAR_FIELD(curb_min_curvature)
@@ -161,11 +146,7 @@ void bind_scene(py::module_& m) {
             std::uint8_t* p = out.mutable_data();
             {
               py::gil_scoped_release release;
-              render_birdseye(s, cx, cy, mpp, width, height, p);
-              const std::uint32_t colours[3] = {pack_rgb(30, 110, 230), pack_rgb(240, 170, 20), pack_rgb(200, 40, 200)};
-              for (std::size_t i = 0; i < cars.size(); ++i)
-                draw_car_footprint(cx, cy, mpp, width, height, cars[i][0], cars[i][1], cars[i][2],
-                                   vehicle::kFootprintLength, vehicle::kFootprintWidth, colours[i % 3], p);
+              render_birdseye_with_cars(s, cx, cy, mpp, width, height, cars, p);
             }
             return out;
           },
@@ -175,7 +156,7 @@ void bind_scene(py::module_& m) {
 }
 
 void bind_camera(py::module_& m) {
-  py::class_<CameraOptions> opts(m, "CameraOptions", "The front camera (cpp/include/hjspar/camera.hpp)");
+  py::class_<CameraOptions> opts(m, "CameraOptions", "The front camera (cpp/sim/include/hjspar/camera.hpp)");
   opts.def(py::init<>()).def("validate", &CameraOptions::validate);
 #define HJSPAR_FIELD(name) opts.def_readwrite(#name, &CameraOptions::name);
   HJSPAR_FIELD(width) HJSPAR_FIELD(height) HJSPAR_FIELD(fov_deg) HJSPAR_FIELD(forward) HJSPAR_FIELD(mount_height)
@@ -260,7 +241,7 @@ void bind_race(py::module_& m) {
       .value("stuck", Termination::kStuck)
       .value("not_progressing", Termination::kNotProgressing);
 
-  py::class_<RaceConfig> cfg(m, "RaceConfig", "The L2R episode's constants (cpp/include/hjspar/race.hpp)");
+  py::class_<RaceConfig> cfg(m, "RaceConfig", "The L2R episode's constants (cpp/sim/include/hjspar/race.hpp)");
   cfg.def(py::init<>())
       .def("validate", &RaceConfig::validate)
       .def_property(
