@@ -15,6 +15,7 @@ import dataclasses
 import json
 import math
 import multiprocessing
+import os
 import shutil
 import sys
 import time
@@ -27,6 +28,7 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar._native import core
+from hjspar._npy import npz_array
 from hjspar.segments import Segment, SolveParams, plan_segments, segment_l
 from hjspar.solver import solve
 from hjspar.track import Track
@@ -220,10 +222,12 @@ class _PartialDir:
         """A finished segment's values, or None if missing or damaged (then it is redone)."""
         try:
             with open(self.file(seg.index), "rb") as f, np.load(f, allow_pickle=False) as data:
-                values, info = data["values"], json.loads(str(data["info"]))
+                size = os.fstat(f.fileno()).st_size
+                values = npz_array(data, "values", "values", seg.grid.shape, ("float32",), size)
+                info = json.loads(str(npz_array(data, "info", "info", shape=(), archive_bytes=size)))
         except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError, json.JSONDecodeError):
             return None
-        return (values, info) if values.shape == seg.grid.shape and values.dtype == np.float32 else None
+        return (values, info) if isinstance(info, dict) and np.isfinite(values).all() else None
 
     def store(self, index: int, values: np.ndarray, info: dict) -> None:
         with atomic_write(self.file(index)) as f:

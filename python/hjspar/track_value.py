@@ -27,6 +27,7 @@ import numpy as np
 from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar._native import core
+from hjspar._npy import npz_array
 from hjspar.segments import Segment, SolveParams
 from hjspar.track import Track
 
@@ -158,28 +159,53 @@ class TrackValue:
 
 
 def load_track_value(path: str | os.PathLike[str]) -> TrackValue:
-    """Reads a file written by :meth:`TrackValue.save` (``hjspar-solve``'s output), verifying it."""
+    """Reads a file written by :meth:`TrackValue.save` (``hjspar-solve``'s output), verifying it.
+
+    Each array's header is checked against the recorded grids and the bytes in the file before
+    anything is allocated, and segment values must be finite float32 (a NaN or inf could make
+    the shield trust, or distrust, a state for no reason).
+    """
     path = Path(path)
     try:
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
-            meta = json.loads(str(data["metadata"]))
+            size = os.fstat(f.fileno()).st_size
+            meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
+            if not isinstance(meta, dict):
+                raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
             if meta.get("format") != TRACK_VALUE_FORMAT:
                 raise ValueError(f"format is {meta.get('format')!r}, expected {TRACK_VALUE_FORMAT!r}")
             if meta.get("version") != TRACK_VALUE_VERSION:
                 raise ValueError(f"format version {meta.get('version')} is not supported")
             segments = [Segment.from_dict(d) for d in meta["segments"]]
-            values = [data[_segment_key(s.index)] for s in segments]
-            points = data["track_points"]
+            values = [_segment_values(data, s, size) for s in segments]
+            points = npz_array(data, "track_points", "track_points", dtypes=("float64",), archive_bytes=size)
+            track = Track.from_points(points, source=meta["track"]["source"])
+            fingerprint = meta["track"]["fingerprint"]
+            params = SolveParams.from_dict(meta["params"])
+            solve_info = meta.get("solve_info")
     except (
         OSError,
         KeyError,
         ValueError,
+        TypeError,
+        AttributeError,
         zipfile.BadZipFile,
         json.JSONDecodeError,
         EOFError,
     ) as err:
-        raise ValueError(f"{path}: not a complete hjspar track value file ({err})") from err
-    track = Track.from_points(points, source=meta["track"]["source"])
-    if track.fingerprint != meta["track"]["fingerprint"]:
+        reason = f"the metadata has no {err.args[0]!r}" if isinstance(err, KeyError) and err.args else err
+        raise ValueError(f"{path}: not a complete hjspar track value file ({reason})") from err
+    if track.fingerprint != fingerprint:
         raise ValueError(f"{path}: the stored track does not match its recorded fingerprint")
-    return TrackValue(track, SolveParams.from_dict(meta["params"]), segments, values, meta.get("solve_info"))
+    return TrackValue(track, params, segments, values, solve_info)
+
+
+def _segment_values(data: np.lib.npyio.NpzFile, segment: Segment, archive_bytes: int) -> np.ndarray:
+    what = f"segment {segment.index} values"
+    values = npz_array(
+        data, _segment_key(segment.index), what, segment.grid.shape, ("float32",), archive_bytes
+    )
+    bad = values.size - int(np.count_nonzero(np.isfinite(values)))
+    if bad:
+        raise ValueError(f"{what}: {bad:,} nodes are NaN or infinite; values must be finite")
+    return values

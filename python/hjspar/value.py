@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar._native import core
+from hjspar._npy import npz_array
 from hjspar.dynamics import Dynamics, dynamics_from_dict
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
@@ -109,29 +111,31 @@ class Value:
 
 
 def load_value(path: str | os.PathLike[str]) -> Value:
-    """Reads a file written by :meth:`Value.save`, checking that it is complete and consistent."""
+    """Reads a file written by :meth:`Value.save`, checking that it is complete and consistent
+    (array headers against the grid and the file's bytes before anything is allocated)."""
     path = Path(path)
     try:
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
-            meta = json.loads(str(data["metadata"]))
-            values = data["values"]
-            times = data.get("times")
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: not a readable hjspar value file ({err})") from err
-    if meta.get("format") != VALUE_FORMAT:
-        raise ValueError(f"{path}: format is {meta.get('format')!r}, expected {VALUE_FORMAT!r}")
-    if meta.get("version") != VALUE_FORMAT_VERSION:
-        raise ValueError(f"{path}: format version {meta.get('version')} is not supported")
-    grid = Grid.from_dict(meta["grid"])
-    expected = grid.shape if times is None else (len(times), *grid.shape)
-    if values.shape != expected:
-        raise ValueError(f"{path}: values have shape {values.shape}, the grid needs {expected}")
-    info = SolveInfo(**meta["info"]) if meta.get("info") else None
-    return Value(
-        values=values,
-        grid=grid,
-        dynamics=dynamics_from_dict(meta["dynamics"]),
-        settings=SolverSettings.from_dict(meta["settings"]),
-        times=times,
-        info=info,
-    )
+            size = os.fstat(f.fileno()).st_size
+            meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
+            if not isinstance(meta, dict):
+                raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
+            if meta.get("format") != VALUE_FORMAT:
+                raise ValueError(f"format is {meta.get('format')!r}, expected {VALUE_FORMAT!r}")
+            if meta.get("version") != VALUE_FORMAT_VERSION:
+                raise ValueError(f"format version {meta.get('version')} is not supported")
+            grid = Grid.from_dict(meta["grid"])
+            times = None
+            if "times.npy" in data.zip.namelist():
+                times = npz_array(data, "times", "times", dtypes=("float64",), archive_bytes=size)
+                if times.ndim != 1:
+                    raise ValueError(f"times: expected a 1-D array, got shape {times.shape}")
+            expected = grid.shape if times is None else (len(times), *grid.shape)
+            values = npz_array(data, "values", "values", expected, ("float32", "float64"), size)
+            info = SolveInfo(**meta["info"]) if meta.get("info") else None
+            dynamics = dynamics_from_dict(meta["dynamics"])
+            settings = SolverSettings.from_dict(meta["settings"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile, EOFError) as err:
+        reason = f"the metadata has no {err.args[0]!r}" if isinstance(err, KeyError) and err.args else err
+        raise ValueError(f"{path}: not a readable hjspar value file ({reason})") from err
+    return Value(values=values, grid=grid, dynamics=dynamics, settings=settings, times=times, info=info)

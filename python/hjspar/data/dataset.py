@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 from collections.abc import Mapping
 from pathlib import Path
@@ -35,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from hjspar._atomic import atomic_write
+from hjspar._npy import check_npy_file
 from hjspar.data.crop import CROP_SHAPE
 
 __all__ = [
@@ -50,6 +52,8 @@ __all__ = [
 DATASET_FORMAT = "hjspar.transitions"
 DATASET_VERSION = 1
 MANIFEST = "manifest.json"
+_SHARD_NAME = re.compile(r"shard_[0-9]{6}")
+_FIELD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 # name -> (dtype, shape of one record)
 RECORD_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
@@ -89,6 +93,46 @@ def _read_manifest(path: Path) -> dict[str, Any]:
     if manifest.get("version") != DATASET_VERSION:
         raise ValueError(f"{file}: version {manifest.get('version')} is not supported")
     return manifest
+
+
+def _manifest_fields(file: Path, fields: Any) -> dict[str, tuple[np.dtype, tuple[int, ...]]]:
+    """The manifest's field schema; a field name becomes a file name, so it must be a plain word."""
+    if not isinstance(fields, dict) or not fields:
+        raise ValueError(f"{file}: 'fields' must be an object of field specs")
+    schema = {}
+    for name, spec in fields.items():
+        if not _FIELD_NAME.fullmatch(name):
+            raise ValueError(f"{file}: field name {name!r} is not a plain name (letters, digits, _)")
+        try:
+            dtype = np.dtype(spec["dtype"])
+            shape = tuple(int(n) for n in spec["shape"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise ValueError(f"{file}: field {name!r} needs a numeric dtype and a shape ({err})") from err
+        if dtype.kind not in "biuf" or any(n < 0 for n in shape):
+            raise ValueError(f"{file}: field {name!r} has dtype {dtype} and shape {shape}; expected numbers")
+        schema[name] = (dtype, shape)
+    return schema
+
+
+def _manifest_shards(file: Path, manifest: dict[str, Any]) -> tuple[list[str], list[int]]:
+    """Shard names (plain ``shard_NNNNNN`` names inside the dataset) and record counts, which
+    must add up to the manifest's total."""
+    shards = manifest.get("shards")
+    if not isinstance(shards, list):
+        raise ValueError(f"{file}: 'shards' must be a list")
+    names, counts = [], []
+    for entry in shards:
+        name = entry.get("name") if isinstance(entry, dict) else None
+        count = entry.get("records") if isinstance(entry, dict) else None
+        if not isinstance(name, str) or not _SHARD_NAME.fullmatch(name):
+            raise ValueError(f"{file}: shard name {name!r} is not of the form shard_NNNNNN")
+        if not isinstance(count, int) or isinstance(count, bool) or count < 0:
+            raise ValueError(f"{file}: shard {name} has records {count!r}, expected a count >= 0")
+        names.append(name)
+        counts.append(count)
+    if manifest.get("records") != sum(counts):
+        raise ValueError(f"{file}: lists {manifest.get('records')!r} records, its shards hold {sum(counts)}")
+    return names, counts
 
 
 class DatasetWriter:
@@ -222,7 +266,7 @@ class ShardedArray:
     def _shard(self, index: int) -> np.ndarray:
         mapped = self._maps[index]
         if mapped is None:
-            mapped = np.load(self._files[index], mmap_mode="r")
+            mapped = np.load(self._files[index], mmap_mode="r", allow_pickle=False)
             expected = (int(self._offsets[index + 1] - self._offsets[index]), *self.shape[1:])
             if mapped.shape != expected or mapped.dtype != self.dtype:
                 raise ValueError(
@@ -279,15 +323,20 @@ class TransitionDataset:
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self.manifest = _read_manifest(self.path)
-        self.fields = tuple(self.manifest["fields"])
-        counts = [int(s["records"]) for s in self.manifest["shards"]]
+        file = self.path / MANIFEST
+        fields = _manifest_fields(file, self.manifest.get("fields"))
+        shards, counts = _manifest_shards(file, self.manifest)
+        self.fields = tuple(fields)
         self._arrays: dict[str, ShardedArray] = {}
-        for name, spec in self.manifest["fields"].items():
-            files = [self.path / s["name"] / f"{name}.npy" for s in self.manifest["shards"]]
-            for file in files:
-                if not file.is_file():
-                    raise ValueError(f"{self.path}: shard file {file.relative_to(self.path)} is missing")
-            self._arrays[name] = ShardedArray(files, counts, np.dtype(spec["dtype"]), tuple(spec["shape"]))
+        for name, (dtype, shape) in fields.items():
+            files = [self.path / shard / f"{name}.npy" for shard in shards]
+            for shard_file, count in zip(files, counts, strict=True):
+                if not shard_file.is_file():
+                    raise ValueError(
+                        f"{self.path}: shard file {shard_file.relative_to(self.path)} is missing"
+                    )
+                check_npy_file(shard_file, (count, *shape), (dtype.name,))  # truncated, or not as listed
+            self._arrays[name] = ShardedArray(files, counts, dtype, shape)
         self._has_next: np.ndarray | None = None
 
     def __len__(self) -> int:

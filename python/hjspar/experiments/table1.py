@@ -187,9 +187,10 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
 
 
 def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
+    from hjspar.training.checkpoint import has_checkpoint
     from hjspar.training.trainer import Trainer
 
-    resume = (rundir / "checkpoint" / "state.pt").exists()
+    resume = has_checkpoint(rundir / "checkpoint")
     trainer = Trainer(_train_config(cfg, job), rundir, resume=resume, progress=False)
     try:
         status = trainer.run()

@@ -7,10 +7,12 @@ frame once with the frozen VAE, store the transition, write the penalty over the
 transition if this step was an intervention, and update. Every ``eval_interval`` steps one
 deterministic lap from the start line on a separate env goes to RUNDIR/eval.csv.
 
-RUNDIR holds ``config.json``, ``eval.csv``, ``episodes.csv``, TensorBoard events and
-``checkpoint/`` (networks, optimisers, replay buffer, RNG states and the current episode). The
-simulator's state cannot be set directly, so a checkpoint keeps the current episode's reset RNG
-state and actions; resuming replays them (the simulator is deterministic) and continues exactly.
+RUNDIR holds ``config.json``, ``inputs.json`` (the hashes of the value, VAE and critic files),
+``eval.csv``, ``episodes.csv``, TensorBoard events and ``checkpoint/`` (networks, optimisers,
+replay buffer, RNG states and the current episode; ``training/checkpoint.py``: nothing in it is
+unpickled). The simulator's state cannot be set directly, so a checkpoint keeps the current
+episode's reset RNG state and actions; resuming replays them (the simulator is deterministic) and
+continues exactly. One process at a time writes a run (a lock on ``RUNDIR/.lock``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import pickle
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -38,13 +39,21 @@ from hjspar.metrics import EpisodeRecorder, interventions_per_km, violations_per
 from hjspar.nn.features import FeatureExtractor, load_vae, select_device
 from hjspar.nn.networks import ACTION_DIM, OBSERVATION_DIM
 from hjspar.nn.vae import VAE
+from hjspar.training.checkpoint import (
+    RunLock,
+    check_inputs,
+    check_resumable,
+    has_checkpoint,
+    input_hashes,
+    read_checkpoint,
+    record_inputs,
+    write_checkpoint,
+)
 from hjspar.training.config import TrainConfig
 from hjspar.training.env_worker import EncodedEnv, EnvWorker, StepResult
 from hjspar.training.logger import Progress, ScalarWriter, write_csv
 from hjspar.training.replay import Batch, ReplayBuffer
 
-CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
-CHECKPOINT_VERSION = 4  # 2: critics as QEnsemble stacks; 3: flat Adam states; 4: Q_S in the twins' ensemble
 EVAL_COLUMNS = (
     "step",
     "ECP",
@@ -156,10 +165,26 @@ class Trainer:
         self.config = config
         self.rundir = Path(rundir)
         self.checkpoint_dir = self.rundir / "checkpoint"
-        if not resume and (self.checkpoint_dir / "state.pt").exists():
+        if not resume and has_checkpoint(self.checkpoint_dir):
             raise ValueError(f"{self.rundir}: holds a checkpoint already; pass --resume or pick a new RUNDIR")
-        if resume and not (self.checkpoint_dir / "state.pt").exists():
-            raise ValueError(f"{self.rundir}: no checkpoint to resume (expected checkpoint/state.pt)")
+        if resume:
+            check_resumable(self.checkpoint_dir)
+        self._lock = RunLock(self.rundir)
+        try:
+            self._open(resume)
+        except BaseException:
+            self._lock.release()
+            raise
+        self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
+        self.progress_enabled = progress
+
+    def _open(self, resume: bool) -> None:
+        """Checks the input files against the run's record (a resume), loads them, builds the envs
+        and the learner's state."""
+        config = self.config
+        self.inputs = input_hashes(config)
+        if resume:
+            check_inputs(self.rundir, self.inputs)
         torch.set_num_threads(config.torch_threads)
         self.device = select_device(config.device)
         self.value = self._load_value()
@@ -171,8 +196,6 @@ class Trainer:
         except BaseException:
             self.env.close()
             raise
-        self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
-        self.progress_enabled = progress
 
     def _init_state(self, resume: bool) -> None:
         config = self.config
@@ -194,6 +217,7 @@ class Trainer:
             self.rundir.mkdir(parents=True, exist_ok=True)
             with atomic_write(self.rundir / "config.json", "w") as f:
                 json.dump(config.to_dict(), f, indent=2)
+            record_inputs(self.rundir, self.inputs)
             self.episode = self._start_episode({"seed": config.seed})
 
     # --- setup ----------------------------------------------------------------------------------
@@ -485,9 +509,12 @@ class Trainer:
 
     def close(self) -> None:
         """Closes the logs and the envs (and so the env worker process)."""
-        self.writer.close()
-        self.env.close()
-        self.eval_env.close()
+        try:
+            self.writer.close()
+            self.env.close()
+            self.eval_env.close()
+        finally:
+            self._lock.release()
 
     # --- checkpoints ----------------------------------------------------------------------------
 
@@ -497,49 +524,40 @@ class Trainer:
         replay_name = f"replay_{self.step:09d}.npz"
         self.buffer.save(self.checkpoint_dir / replay_name)
         write_csv(self.rundir / "episodes.csv", self.episode_rows, EPISODE_COLUMNS)
-        state = {
-            "format": CHECKPOINT_FORMAT,
-            "version": CHECKPOINT_VERSION,
-            "config": self.config.to_dict(),
-            "step": self.step,
+        tensors = {
             "learner": self.learner.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
+        }
+        data = {
+            "config": self.config.to_dict(),
             "replay_file": replay_name,
             "replay_rng": self.buffer.rng_state(),
             "exploration_rng": self.rng.bit_generator.state,
-            "torch_rng": torch.get_rng_state(),
-            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
             "episode": self.episode.to_state(),
             "eval_rows": self.eval_rows,
             "episode_rows": self.episode_rows,
             "totals": self.totals,
         }
-        path = self.checkpoint_dir / "state.pt"
-        with atomic_write(path) as f:
-            torch.save(state, f)
-        for old in self.checkpoint_dir.glob("replay_*.npz"):
-            if old.name != replay_name:
-                old.unlink()
-        return path
+        return write_checkpoint(self.checkpoint_dir, self.step, tensors, data)
 
     def _restore(self) -> Episode:
-        path = self.checkpoint_dir / "state.pt"
+        tensors, state = read_checkpoint(self.checkpoint_dir)
+        path = self.checkpoint_dir / "state.json"
         try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-            raise ValueError(f"{path}: not a readable checkpoint ({err})") from err
-        if state.get("format") != CHECKPOINT_FORMAT or state.get("version") != CHECKPOINT_VERSION:
-            raise ValueError(f"{path}: not an hjspar training checkpoint of version {CHECKPOINT_VERSION}")
-        self.step = int(state["step"])
-        self.learner.load_state_dict(state["learner"])
-        self.buffer = ReplayBuffer.load(self.checkpoint_dir / state["replay_file"])
-        self.buffer.rng.bit_generator.state = state["replay_rng"]
-        self.rng.bit_generator.state = state["exploration_rng"]
-        self.eval_rows, self.episode_rows = state["eval_rows"], state["episode_rows"]
-        self.totals = state["totals"]
-        episode = self._replay_episode(state["episode"])
-        torch.set_rng_state(state["torch_rng"])
-        if state["cuda_rng"]:
-            torch.cuda.set_rng_state_all(state["cuda_rng"])
+            self.step = int(state["step"])
+            self.learner.load_state_dict(tensors["learner"])
+            self.buffer = ReplayBuffer.load(self.checkpoint_dir / state["replay_file"])
+            self.buffer.rng.bit_generator.state = state["replay_rng"]
+            self.rng.bit_generator.state = state["exploration_rng"]
+            self.eval_rows, self.episode_rows = state["eval_rows"], state["episode_rows"]
+            self.totals = state["totals"]
+            episode = self._replay_episode(state["episode"])
+        except (KeyError, TypeError, IndexError) as err:
+            raise ValueError(f"{path}: an incomplete checkpoint ({type(err).__name__}: {err})") from err
+        torch.set_rng_state(tensors["torch_rng"])
+        if tensors["cuda_rng"]:
+            torch.cuda.set_rng_state_all(tensors["cuda_rng"])
         return episode
 
     def _replay_episode(self, saved: dict[str, Any]) -> Episode:

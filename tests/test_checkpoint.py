@@ -1,0 +1,138 @@
+"""Training checkpoints load without unpickling anything; a run directory is locked and its
+inputs are checked on resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hjspar.training import Trainer, preset
+from hjspar.training.checkpoint import from_json, read_checkpoint, to_json
+
+
+class _RunsCode:
+    """Unpickling this creates ``marker``: what a crafted checkpoint could do."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return (os.mkdir, (str(self.marker),))
+
+
+def _config(**fields: object):  # noqa: ANN202 (a TrainConfig)
+    base = dict(track="oval", steps=20, warmup_steps=10, eval_interval=100, log_interval=10)
+    return preset("sac", **(base | fields))
+
+
+def _finished_run(rundir: Path, **fields: object) -> None:
+    trainer = Trainer(_config(**fields), rundir, progress=False)
+    trainer.run()
+    trainer.close()
+
+
+def test_json_keeps_arrays_and_rng_states_exactly() -> None:
+    rng = np.random.default_rng(7)
+    rng.random(3)
+    data = {
+        "f32": rng.standard_normal((3, 2)).astype(np.float32),
+        "f64": np.array([np.pi, np.nan, -np.inf, 1e-310]),
+        "scalar": np.float32(0.1),
+        "flags": np.array([True, False]),
+        "empty": np.zeros((0, 2), np.float32),
+        "rng": rng.bit_generator.state,
+        "rows": [{"ECP": 12.5, "termination": "stuck", "n": 3}],
+    }
+    back = from_json(json.loads(json.dumps(to_json(data))))
+    for key in ("f32", "f64", "flags", "empty"):
+        assert back[key].dtype == data[key].dtype and back[key].shape == data[key].shape
+        np.testing.assert_array_equal(back[key], data[key])
+    assert type(back["scalar"]) is np.float32 and back["scalar"] == data["scalar"]
+    assert back["rows"] == data["rows"]
+    again = np.random.default_rng()
+    again.bit_generator.state = back["rng"]
+    assert again.random() == rng.random()
+    with pytest.raises(ValueError, match="dtype"):
+        from_json({"__ndarray__": "|O", "shape": [1], "data": [0]})
+    with pytest.raises(TypeError, match="object"):
+        to_json(np.array([None], object))
+
+
+def test_a_pickled_legacy_checkpoint_is_refused_unread(tmp_path: Path) -> None:
+    rundir = tmp_path / "run"
+    (rundir / "checkpoint").mkdir(parents=True)
+    (rundir / "config.json").write_text(json.dumps(_config().to_dict()))
+    torch.save(
+        {"format": "hjspar.train_checkpoint", "x": _RunsCode(tmp_path / "ran")},
+        rundir / "checkpoint/state.pt",
+    )
+    with pytest.raises(ValueError, match="older hjspar.*pickle"):
+        Trainer(_config(), rundir, resume=True, progress=False)
+    assert not (tmp_path / "ran").exists()
+    with pytest.raises(ValueError, match="holds a checkpoint"):
+        Trainer(_config(), rundir, progress=False)
+
+
+def test_a_crafted_learner_file_runs_no_code(tmp_path: Path) -> None:
+    rundir = tmp_path / "run"
+    _finished_run(rundir)
+    state = json.loads((rundir / "checkpoint/state.json").read_text())
+    torch.save({"learner": _RunsCode(tmp_path / "ran")}, rundir / "checkpoint" / state["learner_file"])
+    with pytest.raises(ValueError, match="not a readable learner file"):
+        Trainer(_config(), rundir, resume=True, progress=False)
+    assert not (tmp_path / "ran").exists()
+
+
+def test_checkpoint_names_stay_in_its_folder(tmp_path: Path) -> None:
+    rundir = tmp_path / "run"
+    _finished_run(rundir)
+    path = rundir / "checkpoint/state.json"
+    state = json.loads(path.read_text())
+    for key, name in (
+        ("replay_file", "../../replay.npz"),
+        ("learner_file", "/etc/passwd"),
+        ("replay_file", 3),
+    ):
+        path.write_text(json.dumps(state | {key: name}))
+        with pytest.raises(ValueError, match=f"{key} must name a file"):
+            read_checkpoint(rundir / "checkpoint")
+    path.write_text(json.dumps(state | {"version": 4}))
+    with pytest.raises(ValueError, match="version 4"):
+        read_checkpoint(rundir / "checkpoint")
+    path.write_text("{")
+    with pytest.raises(ValueError, match="state.json: not a readable checkpoint"):
+        read_checkpoint(rundir / "checkpoint")
+
+
+def test_one_process_writes_a_run_directory(tmp_path: Path) -> None:
+    first = Trainer(_config(), tmp_path / "run", progress=False)
+    try:
+        with pytest.raises(ValueError, match="in use by another training process"):
+            Trainer(_config(), tmp_path / "run", progress=False)
+        first.run()
+        with pytest.raises(ValueError, match="in use"):
+            Trainer(_config(), tmp_path / "run", resume=True, progress=False)
+    finally:
+        first.close()
+    resumed = Trainer(_config(), tmp_path / "run", resume=True, progress=False)  # the lock is free again
+    resumed.close()
+
+
+def test_a_resume_refuses_a_changed_input_file(tmp_path: Path, oval_value_file: Path) -> None:
+    value = tmp_path / "oval.hjv"
+    shutil.copyfile(oval_value_file, value)
+    rundir = tmp_path / "run"
+    _finished_run(rundir, value=str(value))
+    recorded = json.loads((rundir / "inputs.json").read_text())
+    assert recorded["value"]["path"] == str(value) and len(recorded["value"]["sha256"]) == 64
+    Trainer(_config(value=str(value)), rundir, resume=True, progress=False).close()  # unchanged: fine
+    with open(value, "ab") as f:
+        f.write(b"\0")
+    with pytest.raises(ValueError, match="oval.hjv: changed since the run started"):
+        Trainer(_config(value=str(value)), rundir, resume=True, progress=False)
