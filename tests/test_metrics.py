@@ -125,7 +125,8 @@ def test_stop_smoothness_and_speed() -> None:
 def test_per_km_rates() -> None:
     assert metrics.interventions_per_km(3, 1500.0) == pytest.approx(2.0)
     assert metrics.violations_per_km(1, 4000.0) == pytest.approx(0.25)
-    assert math.isnan(metrics.violations_per_km(0, 0.0))
+    assert metrics.violations_per_km(0, 0.0) == 0.0  # nothing counted: 0 per km, however far
+    assert math.isnan(metrics.interventions_per_km(2, 0.0))  # counted over no distance: undefined
     with pytest.raises(ValueError, match="interventions"):
         metrics.interventions_per_km(-1, 10.0)
 
@@ -169,3 +170,41 @@ def test_recorder_collects_what_the_metrics_need() -> None:
     assert m["AATS"] == pytest.approx(36.0)
     assert m["ED"] == pytest.approx(1.0)
     assert m["ECP"] == pytest.approx(100 * 10 / 1600)
+
+
+def test_completion_is_capped_at_100_percent() -> None:
+    assert metrics.episode_completion(1600.4, 1600.0) == 100.0  # the finishing step overshoots
+    assert metrics.episode_completion(800.0, 1600.0) == pytest.approx(50.0)
+    assert metrics.episode_completion(2000.0, 1000.0, laps_required=2) == 100.0
+    run = straight_run()
+    m = metrics.episode_metrics(
+        run["positions"],
+        dt=DT,
+        corners_off=np.zeros(100),
+        accelerations=run["accelerations"],
+        distance_covered_m=1600.2,
+        lap_length_m=1600.0,
+        centreline=square_loop(),
+    )
+    assert m["ECP"] == 100.0
+
+
+def test_constant_acceleration_has_no_smoothness() -> None:
+    """A constant a (no jerk) makes ln(0): undefined, NaN, as for no acceleration at all."""
+    constant = np.tile([0.0, 0.0, metrics.GRAVITY + 0.5], (50, 1))
+    assert math.isnan(metrics.movement_smoothness(constant, DT))
+
+
+def test_a_stuck_evaluation_lap_has_zero_rates_and_no_smoothness() -> None:
+    from hjspar.experiments.evaluation import blind_env, evaluation_lap
+
+    class Still:
+        def act(self, obs: object, info: object, deterministic: bool = False) -> np.ndarray:
+            return np.zeros(2, np.float32)
+
+    env = blind_env("oval", "kinematic", 2000)
+    lap = evaluation_lap(env, Still(), seed=0)
+    env.close()
+    assert lap["termination"] == "stuck" and lap["distance_m"] == 0.0
+    assert lap["interventions_per_km"] == 0.0 and lap["violations_per_km"] == 0.0
+    assert math.isnan(lap["MS"])

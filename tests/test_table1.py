@@ -57,6 +57,41 @@ def test_a_report_of_finished_runs_trains_nothing(tmp_path: Path, oval_value_fil
     assert "| Classical (pure pursuit) | 1 |" in (tmp_path / "tables.md").read_text()
 
 
+def test_a_report_applies_the_capped_completion_to_recorded_runs(
+    tmp_path: Path, oval_value_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Runs recorded before ECP was capped at 100 (laps of 100.03 %) report 100 at most."""
+    value = tmp_path / "oval.hjv"
+    value.write_bytes(oval_value_file.read_bytes())
+    config = Table1Config(
+        value=str(value),
+        track="oval",
+        seeds=1,
+        agents=("classical", "sac"),
+        train_overrides={"eval_max_steps": 50_000},  # what the CLI passes
+    )
+    run_table1(dataclasses.replace(config, agents=("classical",)), tmp_path)
+    laps_file = Job("classical", 0).directory(tmp_path) / "eval.json"
+    laps = json.loads(laps_file.read_text())
+    laps_file.write_text(json.dumps([lap | {"ECP": 100.03} for lap in laps]))
+    sac = Job("sac", 0).directory(tmp_path)  # a learner's finished run, as the files it leaves
+    sac.mkdir(parents=True)
+    columns = "step,ECP,AATS,ED,ADE,TrA,TrE,MS,interventions_per_km,violations_per_km"
+    rows = [f"{k},{ecp},30,100,1,1,0.1,9,0,0" for k, ecp in ((1, 10.0), (2, 100.03), (3, 50.0))]
+    (sac / "eval.csv").write_text("\n".join([columns, *rows]) + "\n")
+    (sac / "episodes.csv").write_text("step,distance_m,interventions,violation\n10,1000,0,1\n")
+    (sac / "result.json").write_text(json.dumps({"agent": "sac", "seed": 0, "ECP": 53.3433}))
+    classical, learner = run_table1(config, tmp_path, report_only=True)
+    assert classical["ECP_mean"] == 100.0
+    assert learner["ECP_mean"] == pytest.approx((10.0 + 100.0 + 50.0) / 3)
+    assert learner["violations_per_km_mean"] == pytest.approx(1.0)
+    value.unlink()
+    argv = ["table1", "--value", str(value), "--track", "oval", "--seeds", "1"]
+    argv += ["--agents", "classical,sac", "--margin", "5.5", "-o", str(tmp_path), "--report-only"]
+    assert experiment_main(argv) == 0  # a report needs none of the input files
+    assert "| Classical (pure pursuit) | 1 | 100.0 +- 0.0 |" in capsys.readouterr().out
+
+
 def test_other_settings_do_not_reuse_a_directory(tmp_path: Path, oval_value_file: Path) -> None:
     config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
     run_table1(config, tmp_path)

@@ -72,6 +72,25 @@ def test_a_nan_value_counts_as_unsafe(oval_value: TrackValue) -> None:
         assert info["intervened"]
 
 
+@pytest.mark.parametrize("margin", [-1e6, 1e6])  # never / always intervening
+def test_a_nan_action_is_refused_whether_or_not_the_shield_intervenes(
+    oval_value: TrackValue, margin: float
+) -> None:
+    env = SafetyShield(oval_env(), oval_value, margin=margin)
+    env.reset(seed=0)
+    assert env.intervenes() == (margin > 0)
+    for bad in ([np.nan, 0.0], [0.0, np.inf]):
+        with pytest.raises(ValueError, match="finite numbers.*whatever the value"):
+            env.step(np.array(bad, dtype=np.float32))
+    env.step(np.zeros(2, dtype=np.float32))  # the episode goes on
+    envs = gymnasium.make_vec("hjspar/Racing-v0", num_envs=2, track="oval", **SMALL_CAMERA)
+    shielded = VectorSafetyShield(envs, oval_value, margin=margin)
+    shielded.reset(seed=0)
+    with pytest.raises(ValueError, match="finite numbers"):
+        shielded.step(np.array([[0.0, 0.0], [np.nan, 0.0]], dtype=np.float32))
+    shielded.close()
+
+
 def test_the_shield_rejects_a_value_of_another_track(oval_value: TrackValue) -> None:
     with pytest.raises(ValueError, match="solved for track"):
         SafetyShield(gymnasium.make("hjspar/Racing-v0", track="twisty", **SMALL_CAMERA), oval_value)

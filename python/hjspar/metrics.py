@@ -3,7 +3,8 @@
 ``episode_metrics`` takes an episode's per-step samples (one per environment step, after the
 step) and returns:
 
-- **ECP**, episode completion %: ``100 * centreline distance covered / (laps * lap length)``.
+- **ECP**, episode completion %: ``100 * centreline distance covered / (laps * lap length)``,
+  at most 100 (the step that completes the laps ends a little past the line).
 - **ED**, episode duration: ``T = N * dt`` seconds of simulated time.
 - **AATS**, average adjusted track speed: path length of the positions / T * 3.6 (km/h). As in
   L2R's code, no adjustment is applied despite the name.
@@ -15,7 +16,12 @@ step) and returns:
   ``k = (x' y'' - y' x'') / (x'^2 + y'^2 + 1e-6)^1.5`` (``numpy.gradient`` over sample index).
 - **MS**, movement smoothness: log dimensionless jerk of
   ``a = |acceleration incl. gravity| - 9.81``:
-  ``ln(D / a_max^2 * sum((diff(a) / dt)^2) * dt)`` with ``D = N dt``.
+  ``ln(D / a_max^2 * sum((diff(a) / dt)^2) * dt)`` with ``D = N dt``; NaN where undefined (no
+  acceleration, or none that changes: a car that never moved).
+
+The safety rates, ``interventions_per_km`` and ``violations_per_km``, are counts over the
+kilometres driven: 0 when nothing was counted (whatever the distance), NaN when something was
+counted over no distance at all.
 
 ``EpisodeRecorder`` collects those samples from the env's ``info`` dicts.
 """
@@ -30,13 +36,16 @@ from typing import Any
 import numpy as np
 
 GRAVITY = 9.81
+ECP_MAX = 100.0
 METRIC_KEYS = ("ECP", "ED", "AATS", "ADE", "TrA", "TrE", "MS")
 
 __all__ = [
+    "ECP_MAX",
     "GRAVITY",
     "METRIC_KEYS",
     "EpisodeRecorder",
     "centreline_displacement",
+    "episode_completion",
     "episode_metrics",
     "interventions_per_km",
     "movement_smoothness",
@@ -101,7 +110,8 @@ def centreline_displacement(centreline: np.ndarray, positions: np.ndarray, chunk
 def movement_smoothness(accelerations: np.ndarray, dt: float) -> float:
     """MS: ln(D / a_max^2 * sum((diff(a) / dt)^2) * dt), a = |acceleration incl. gravity| - 9.81.
 
-    nan where undefined: fewer than 2 samples, or no acceleration at all (a_max = 0).
+    nan where undefined: fewer than 2 samples, no acceleration at all (a_max = 0), or no jerk
+    (a constant a: the log of zero; a stuck car).
     """
     acc = np.asarray(accelerations, dtype=np.float64)
     if acc.ndim != 2 or acc.shape[1] != 3:
@@ -115,7 +125,12 @@ def movement_smoothness(accelerations: np.ndarray, dt: float) -> float:
     if peak == 0.0:
         return math.nan
     value = duration / peak**2 * jerk_energy
-    return math.log(value) if value > 0 else -math.inf
+    return math.log(value) if value > 0 else math.nan
+
+
+def episode_completion(distance_covered_m: float, lap_length_m: float, laps_required: int = 1) -> float:
+    """ECP: centreline distance covered as a percentage of the laps asked for, at most 100."""
+    return min(ECP_MAX, 100.0 * float(distance_covered_m) / (laps_required * lap_length_m))
 
 
 def episode_metrics(
@@ -172,7 +187,7 @@ def episode_metrics(
     path = pos if start_position is None else np.vstack([np.asarray(start_position, float)[:2], pos])
     path_length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
     return {
-        "ECP": 100.0 * float(distance_covered_m) / (laps_required * lap_length_m),
+        "ECP": episode_completion(distance_covered_m, lap_length_m, laps_required),
         "ED": duration,
         "AATS": path_length / duration * 3.6,
         "ADE": float(np.mean(centreline_displacement(centreline, pos))),
@@ -193,8 +208,11 @@ def violations_per_km(violations: int | float, distance_m: float) -> float:
 
 
 def _per_km(count: int | float, distance_m: float, name: str) -> float:
-    if count < 0:
+    """count / km: 0 for a count of 0 at any distance, NaN for a count over no distance."""
+    if not count >= 0:
         raise ValueError(f"{name}: expected a count >= 0, got {count}")
+    if count == 0:
+        return 0.0
     if not distance_m > 0:
         return math.nan
     return float(count) / (distance_m / 1000.0)

@@ -66,9 +66,9 @@ def run(args: argparse.Namespace) -> int:
             eval_max_steps=args.eval_max_steps,
             train_overrides={"eval_max_steps": args.eval_max_steps},
         )
-        for name in ("value", "vae", "critic"):
+        for name in ("value", "vae", "critic"):  # a report reads only the runs: it needs none of them
             path = getattr(args, name)
-            if path is not None and not path.is_file():
+            if path is not None and not args.report_only and not path.is_file():
                 raise ValueError(f"--{name}: no such file: {path}")
 
         def progress(job: Job, result: dict[str, Any]) -> None:

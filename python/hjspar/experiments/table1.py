@@ -8,7 +8,8 @@ Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
 - the agents without learning (Random, SafeRandom, the classical driver) run
   ``BASELINE_EVALUATIONS`` evaluation laps per seed (start line, one lap).
 
-A finished run writes ``result.json`` and is never recomputed. A table entry is, per seed, the
+A finished run writes ``result.json`` and is never rerun (a report recomputes its entry from the
+run's per-lap files, with the metrics' current definitions). A table entry is, per seed, the
 mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
 evaluation laps), then mean and std over seeds. Interventions/km and violations/km are over the
 training episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the
@@ -32,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from hjspar._atomic import atomic_write
-from hjspar.metrics import interventions_per_km, violations_per_km
+from hjspar.metrics import ECP_MAX, interventions_per_km, violations_per_km
 
 __all__ = [
     "AGENTS",
@@ -198,6 +199,11 @@ def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
         trainer.close()
     if status != "done":
         raise RunInterrupted(f"{rundir}: training {status} at a checkpoint; rerun to resume")
+    return _learner_result(job, rundir)
+
+
+def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
+    """A learner's entry from its run's eval.csv and episodes.csv."""
     evaluations = _read_csv(rundir / "eval.csv")
     episodes = _read_csv(rundir / "episodes.csv")
     return {
@@ -229,13 +235,29 @@ def _run_baseline(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
         env.close()
     with atomic_write(rundir / "eval.json", "w") as f:
         json.dump(rows, f, indent=1)
+    return _baseline_result(job, rows)
+
+
+def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """A baseline's entry from its evaluation laps (eval.json)."""
     return {
         "agent": job.agent,
         "seed": job.seed,
         "evaluations": len(rows),
-        **{m: float(np.mean([r[m] for r in rows])) for m in LAP_METRICS},
+        **{m: float(np.mean([_metric(r, m) for r in rows])) for m in LAP_METRICS},
         **_per_km(rows),
     }
+
+
+def _recomputed_result(job: Job, rundir: Path) -> dict[str, Any]:
+    """A finished run's entry from its per-lap files, so that a report applies the metrics'
+    current definitions (ECP capped at 100) to runs recorded before them; ``result.json`` where
+    those files are gone."""
+    if AGENTS[job.agent][1] is not None and (rundir / "eval.csv").is_file():
+        return _learner_result(job, rundir)
+    if AGENTS[job.agent][1] is None and (rundir / "eval.json").is_file():
+        return _baseline_result(job, json.loads((rundir / "eval.json").read_text()))
+    return json.loads((rundir / "result.json").read_text())
 
 
 def _read_csv(path: Path) -> list[dict[str, Any]]:
@@ -252,9 +274,15 @@ def _number(value: Any) -> float:
         return math.nan
 
 
+def _metric(row: dict[str, Any], metric: str) -> float:
+    """A recorded metric as a number; ECP capped at 100 (runs before the cap recorded 100.008)."""
+    value = _number(row[metric])
+    return min(value, ECP_MAX) if metric == "ECP" and not math.isnan(value) else value
+
+
 def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     last = rows[-LAST_EVALUATIONS:]
-    return {m: float(np.nanmean([_number(r[m]) for r in last])) if last else math.nan for m in LAP_METRICS}
+    return {m: float(np.nanmean([_metric(r, m) for r in last])) if last else math.nan for m in LAP_METRICS}
 
 
 def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
@@ -301,9 +329,8 @@ def run_table1(
 
     if report_only:
         for job in jobs:
-            done = job.directory(out) / "result.json"
-            if done.is_file():
-                results[job] = json.loads(done.read_text())
+            if (job.directory(out) / "result.json").is_file():
+                results[job] = _recomputed_result(job, job.directory(out))
         jobs = [j for j in jobs if j in results]
     elif ray_address is not None:
         _run_on_ray(ray_address, jobs, args, finished)
@@ -422,7 +449,7 @@ def _learner_curves(out: Path, agent: str, seeds: int, key: str) -> tuple[np.nda
     for seed in _finished_seeds(out, agent, seeds):
         rows = _read_csv(Job(agent, seed).directory(out) / "eval.csv")
         if rows:
-            curves.append({int(_number(r["step"])): _number(r[key]) for r in rows})
+            curves.append({int(_number(r["step"])): _metric(r, key) for r in rows})
     if not curves:
         return None
     steps = sorted(set.intersection(*(set(c) for c in curves)))
@@ -481,7 +508,11 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
 
     learners = [a for a in config.agents if AGENTS[a][1] is not None]
     baselines = [a for a in config.agents if AGENTS[a][1] is None]
-    results = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*/seed*/result.json"))]
+    results = [
+        _recomputed_result(Job(agent, seed), Job(agent, seed).directory(out))
+        for agent in config.agents
+        for seed in _finished_seeds(out, agent, config.seeds)
+    ]
     table = {r["key"]: r for r in summarise(config, results)}
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))

@@ -14,6 +14,10 @@ where noted:
 - ``intervened``: whether the action applied on *this step* was the shield's (False on reset);
 - ``agent_action`` and ``applied_action``: this step's requested and executed actions.
 
+A NaN (or infinite) action is an error, whatever V is: ``step`` raises ValueError before the
+shield decides anything. Replacing it when V < margin and passing it on otherwise would make the
+same agent bug fail in one state and vanish in the next.
+
 Creeping instead of stopping. Since V(x) <= l(x) (V is the worst distance to the edge from now
 on), a car that the safe control has braked to rest closer than ``margin`` to an edge has
 V < margin whatever it does next: the shield would hold it there until the env's stuck rule ends
@@ -69,6 +73,15 @@ def safe_actions(
     return v, safe
 
 
+def _check_finite_actions(actions: np.ndarray) -> None:
+    """The shield's rule for a NaN action: refused, whether or not it would intervene."""
+    if not np.all(np.isfinite(actions)):
+        raise ValueError(
+            f"action: expected finite numbers, got {actions.tolist()}; the shield refuses a NaN or "
+            "infinite action whatever the value (it never stands in for one)"
+        )
+
+
 def _check_creep(creep_speed: float, creep_accel: float) -> tuple[float, float]:
     if not (math.isfinite(creep_speed) and creep_speed >= 0):
         raise ValueError(f"creep_speed: expected a speed >= 0 m/s, got {creep_speed}")
@@ -99,7 +112,8 @@ class SafetyShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Reco
             disables.
         creep_accel: the least normalised accel of the safe action below ``creep_speed``.
 
-    The switching rule is the paper's: the shield acts exactly when V(x) < margin.
+    The switching rule is the paper's: the shield acts exactly when V(x) < margin. A NaN or
+    infinite action raises ValueError in either case (module docstring).
 
     The spaces are the env's, so any Gymnasium agent (Stable-Baselines3, CleanRL) runs inside it
     unchanged. See the module docstring for the ``info`` keys.
@@ -134,6 +148,7 @@ class SafetyShield(gym.Wrapper[Any, np.ndarray, Any, np.ndarray], gym.utils.Reco
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         agent_action = np.asarray(action, dtype=np.float32)
+        _check_finite_actions(agent_action)
         intervene = self.intervenes()
         applied = self._safe_action.copy() if intervene else agent_action
         obs, reward, terminated, truncated, info = self.env.step(applied)
@@ -205,6 +220,7 @@ class VectorSafetyShield(VectorWrapper):
 
     def step(self, actions: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         agent_actions = np.asarray(actions, dtype=np.float32)
+        _check_finite_actions(agent_actions)
         intervene = ~(self._hj_value >= self.margin) & ~self._resetting
         applied = np.where(intervene[:, None], self._safe_action, agent_actions).astype(np.float32)
         obs, rewards, terminated, truncated, infos = self.env.step(applied)
