@@ -1,8 +1,13 @@
 // solve() and queries on solved values. Arrays pass without copies; the GIL is released while
-// C++ runs, and re-taken only to call the Python progress callback.
+// C++ runs, and re-taken once per time step to check for signals (Ctrl-C) and call the Python
+// progress callback.
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -30,21 +35,69 @@ void check_values(const py::array& values, const Grid& grid, const char* name) {
   if (!(values.flags() & py::array::c_style)) throw py::value_error(std::string(name) + ": must be C-contiguous");
 }
 
+// A solve needing more time steps than this never ends in practice (1e9 steps of the smallest
+// grid take hours): its model or grid is wrong (a wheelbase of 1e-300 gives a step of 1e-302 s).
+constexpr double kMaxTimeSteps = 1e9;
+
+// Watches the first time step that is not cut short by a horizon: it is the CFL step, and
+// refuses a solve that could not finish with it (the C++ core would loop on it for ever).
+class StepCheck {
+ public:
+  StepCheck(const std::vector<double>& horizons, double max_horizon) : horizons_(horizons) {
+    const double last = horizons.empty() ? 0.0 : horizons.back();
+    final_ = std::isinf(last) ? max_horizon : last;
+    max_horizon_ = max_horizon;
+  }
+
+  void operator()(double tau) {
+    if (checked_) return;
+    const double target = next_target(previous_);
+    const double dt = tau - previous_;
+    if (!(tau >= target * (1 - 1e-12))) {  // a full CFL step, not the rest of a horizon
+      checked_ = true;
+      if (!(dt > 0) || final_ / dt > kMaxTimeSteps)
+        throw py::value_error("solve: the time step came out at " + format(dt) + " s (the CFL limit of the model on " +
+                              "this grid), so reaching " + format(final_) + " s would take more than 1e9 steps; " +
+                              "check the model's parameters and the grid's spacing");
+    }
+    previous_ = tau;
+  }
+
+ private:
+  double next_target(double tau) const {
+    for (double h : horizons_)
+      if (h > tau) return std::isinf(h) ? max_horizon_ : h;
+    return max_horizon_;
+  }
+  static std::string format(double x) {
+    char text[32];
+    std::snprintf(text, sizeof text, "%.3g", x);
+    return text;
+  }
+
+  const std::vector<double>& horizons_;
+  double final_ = 0.0, max_horizon_ = 0.0, previous_ = 0.0;
+  bool checked_ = false;
+};
+
 template <class Model, class T>
 py::tuple solve_typed(const Model& model, const Grid& grid, const CArray<T>& l, const std::vector<double>& horizons,
                       const SolverConfig& config, const py::object& progress) {
   std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(horizons.size())};
   for (auto n : grid.shape()) shape.push_back(static_cast<py::ssize_t>(n));
   CArray<T> out(shape);
-  ProgressCallback callback;
-  if (!progress.is_none()) {
-    callback = [&progress](double tau, double rate) {
-      py::gil_scoped_acquire acquire;
-      if (PyErr_CheckSignals() != 0) throw py::error_already_set();
-      const py::object keep_going = progress(tau, rate);
-      return keep_going.is_none() || keep_going.template cast<bool>();  // only False cancels
-    };
-  }
+  // Always installed, with or without a Python callback: Ctrl-C (any signal with a Python
+  // handler) ends the solve within one time step, and a step too small to finish is refused.
+  // The C++ core knows nothing of Python; this hook costs a GIL round trip per time step.
+  StepCheck step_check(horizons, config.max_horizon);
+  const ProgressCallback callback = [&progress, &step_check](double tau, double rate) {
+    py::gil_scoped_acquire acquire;
+    if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+    step_check(tau);
+    if (progress.is_none()) return true;
+    const py::object keep_going = progress(tau, rate);
+    return keep_going.is_none() || keep_going.template cast<bool>();  // only False cancels
+  };
   SolveReport report;
   {
     py::gil_scoped_release release;

@@ -65,8 +65,26 @@ class SolveParams:
             raise ValueError(f"SolveParams.overlap must be >= 0, got {self.overlap}")
         if self.speed_nodes < 2 or self.heading_nodes < 4:
             raise ValueError("SolveParams: need at least 2 speed nodes and 4 heading nodes")
-        if self.accel_bounds[0] >= 0:
-            raise ValueError("SolveParams.accel_bounds: the car must be able to brake (lo < 0)")
+        if not (self.wheelbase > 0 and math.isfinite(self.wheelbase)):
+            raise ValueError(f"SolveParams.wheelbase must be a positive length (m), got {self.wheelbase}")
+        if self.horizon is not None and not (self.horizon >= 0 and math.isfinite(self.horizon)):
+            raise ValueError(
+                f"SolveParams.horizon must be a look-back time >= 0 s (or None: converge), got {self.horizon}"
+            )
+        if not math.isfinite(self.convergence_floor):
+            raise ValueError(f"SolveParams.convergence_floor must be finite, got {self.convergence_floor}")
+        lo, hi = self.accel_bounds
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < 0 <= hi):
+            raise ValueError(
+                f"SolveParams.accel_bounds: expected finite (lo, hi) with lo < 0 <= hi (the car must be "
+                f"able to brake), got {self.accel_bounds}"
+            )
+        lo, hi = self.steer_bounds
+        if not (-math.pi / 2 < lo < hi < math.pi / 2):
+            raise ValueError(
+                f"SolveParams.steer_bounds: expected wheel angles -pi/2 < lo < hi < pi/2 rad, got "
+                f"{self.steer_bounds}"
+            )
 
     @property
     def dynamics(self) -> KinematicCar:

@@ -20,7 +20,14 @@ Progress = Callable[[float, float], bool | None]
 
 
 def available_memory_bytes() -> int:
-    """Memory the machine can still give (MemAvailable on Linux)."""
+    """Memory this process can still get: the machine's (MemAvailable on Linux), or what its
+    cgroup's limit leaves where that is less (a container, a batch job's memory limit)."""
+    available = _machine_available_bytes()
+    room = _cgroup_room_bytes()
+    return available if room is None else min(available, room)
+
+
+def _machine_available_bytes() -> int:
     try:
         with open("/proc/meminfo") as f:
             for line in f:
@@ -29,6 +36,29 @@ def available_memory_bytes() -> int:
     except OSError:
         pass
     return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+
+
+# (limit, usage) files of cgroup v2, then v1
+_CGROUP_FILES = (
+    ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+    ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+)
+
+
+def _cgroup_room_bytes() -> int | None:
+    """The cgroup's memory limit less its usage, or None without a limit."""
+    for limit_file, usage_file in _CGROUP_FILES:
+        try:
+            with open(limit_file) as f:
+                limit = f.read().strip()
+            with open(usage_file) as f:
+                usage = int(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        if limit == "max" or not limit.isdigit() or int(limit) >= 1 << 60:  # v1 spells none as ~2^63
+            return None
+        return max(0, int(limit) - usage)
+    return None
 
 
 def _horizons(horizon: float | Sequence[float] | None) -> tuple[list[float], bool]:

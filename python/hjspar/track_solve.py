@@ -18,6 +18,7 @@ import multiprocessing
 import os
 import shutil
 import sys
+import tempfile
 import time
 import zipfile
 from collections.abc import Callable, Iterable
@@ -30,11 +31,13 @@ from hjspar._atomic import atomic_write
 from hjspar._native import core
 from hjspar._npy import npz_array
 from hjspar.segments import Segment, SolveParams, plan_segments, segment_l
-from hjspar.solver import solve
+from hjspar.solver import available_memory_bytes, solve
 from hjspar.track import Track
 from hjspar.track_value import TrackValue
 
-__all__ = ["SolvePlan", "make_plan", "solve_track", "parse_size"]
+__all__ = ["SolvePlan", "check_memory", "check_output", "make_plan", "solve_track", "parse_size"]
+
+MAX_TIME_STEPS = 1e9  # a solve needing more never ends (also enforced by the bindings' step check)
 
 # Measured cost of one cell-step per thread on this project's 2-core reference machine (see
 # bench/), used only for the up-front estimate; the progress line reports the real rate.
@@ -60,6 +63,10 @@ class SolvePlan:
         rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
         rate += p.speed_max * tan_max / p.wheelbase / dpsi
         return p.settings.cfl / rate
+
+    def horizon_seconds(self) -> float:
+        """The longest look-back a segment may solve: the horizon, or the convergence limit."""
+        return self.params.horizon if self.params.horizon is not None else self.params.max_horizon
 
     def estimated_seconds(self, threads: int) -> float:
         p = self.params
@@ -99,7 +106,53 @@ class SolvePlan:
 
 
 def make_plan(track: Track, params: SolveParams) -> SolvePlan:
-    return SolvePlan(track, params, plan_segments(track, params))
+    """The segments of a circuit solve; refuses one whose time step could never reach the horizon."""
+    plan = SolvePlan(track, params, plan_segments(track, params))
+    dt = plan.time_step()
+    if not (dt > 0 and plan.horizon_seconds() / dt <= MAX_TIME_STEPS):
+        raise ValueError(
+            f"the time step comes out at {dt:.3g} s (the CFL limit of the model on these grids): "
+            f"{plan.horizon_seconds():g} s of look-back would take more than {MAX_TIME_STEPS:.0e} steps; "
+            "check the model options (--wheelbase, --accel-*, --steer-max) and --cell-size"
+        )
+    return plan
+
+
+def check_output(out: str | Path) -> None:
+    """Refuses an output path (or its ``.partial`` folder) that could not be written, before any
+    segment is solved: a directory in its place, a file in the partial folder's, or a folder
+    this process cannot write."""
+    out = Path(out)
+    if out.is_dir():
+        raise ValueError(f"{out}: is a directory; the output is a value file, e.g. {out / 'track.hjv'}")
+    partial = out.with_name(out.name + ".partial")
+    if partial.exists() and not partial.is_dir():
+        raise ValueError(f"{partial}: is a file, where the solve keeps its finished segments; move it away")
+    folder = out.parent.absolute()
+    while not folder.exists() and folder != folder.parent:  # the folders the solve would create
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{out}: cannot write there ({folder} is not a folder)")
+    try:  # creates nothing that stays: a probe file in the nearest existing folder
+        for where in (folder, partial) if partial.is_dir() else (folder,):
+            with tempfile.NamedTemporaryFile(dir=where, prefix=f".{out.name}.", suffix=".probe"):
+                pass
+    except OSError as err:
+        raise ValueError(f"{out}: cannot write there ({err.strerror or err})") from err
+
+
+def check_memory(plan: SolvePlan, workers: int, max_memory: int | None = None) -> int:
+    """Refuses a plan whose peak memory exceeds ``max_memory`` (default: the memory available
+    now, or the cgroup's limit where that is lower); returns the limit used."""
+    limit = available_memory_bytes() if max_memory is None else max_memory
+    needed = plan.peak_memory_bytes(workers)
+    if needed > limit:
+        what = "--max-memory" if max_memory is not None else "the memory available now"
+        raise ValueError(
+            f"the plan needs about {needed / 2**30:.2f} GiB, over {what} ({limit / 2**30:.2f} GiB): "
+            "use a coarser preset or --cell-size, or fewer workers"
+        )
+    return limit
 
 
 def parse_size(text: str) -> int:
@@ -249,15 +302,15 @@ def solve_track(
     max_memory: int | None = None,
     stream: TextIO | None = sys.stderr,
 ) -> TrackValue:
-    """Solves every segment of `plan` (resuming a partial run) and writes the value to `out`."""
+    """Solves every segment of `plan` (resuming a partial run) and writes the value to `out`.
+
+    Before the first segment it checks that `out` can be written and that the plan's peak memory
+    fits `max_memory` (default: the memory available now, or the cgroup limit where lower)."""
     out = Path(out)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    if max_memory is not None and plan.peak_memory_bytes(workers) > max_memory:
-        raise ValueError(
-            f"the plan needs about {plan.peak_memory_bytes(workers) / 2**30:.2f} GiB, over --max-memory "
-            f"{max_memory / 2**30:.2f} GiB: use a coarser preset or fewer workers"
-        )
+    check_output(out)
+    check_memory(plan, workers, max_memory)
     partial = _PartialDir(out, plan)
     partial.open(fresh)
     threads = max(1, core.max_threads() // workers) if ray_address is None else 0

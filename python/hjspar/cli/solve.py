@@ -11,7 +11,7 @@ from pathlib import Path
 from hjspar._native import core
 from hjspar.segments import PRESETS, SolveParams
 from hjspar.track import Track
-from hjspar.track_solve import make_plan, parse_size, solve_track
+from hjspar.track_solve import check_memory, check_output, make_plan, parse_size, solve_track
 
 # CLI flag -> SolveParams field, for the parameters a preset sets and a user may override.
 _OVERRIDES = {
@@ -44,7 +44,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=sorted(PRESETS), default="default", help="resolution preset")
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1: OpenMP threads)")
     p.add_argument("--threads", type=int, help="OpenMP threads in total (default: all cores)")
-    p.add_argument("--max-memory", help="refuse a plan needing more than this, e.g. 8G")
+    p.add_argument(
+        "--max-memory",
+        help="refuse a plan needing more than this, e.g. 8G (default: the memory available now, "
+        "or the cgroup limit where lower)",
+    )
     p.add_argument("--ray-address", help="run segments as Ray tasks on this cluster (e.g. auto)")
     p.add_argument("--fresh", action="store_true", help="discard a partial earlier run of OUTPUT")
     p.add_argument("--dry-run", action="store_true", help="print the plan and stop")
@@ -83,8 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         track = Track.from_csv(args.track)
         out = args.output or args.track.with_suffix(".hjv")
         max_memory = parse_size(args.max_memory) if args.max_memory else None
+        if args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        check_output(out)  # before anything is solved, and on a dry run too
         plan = make_plan(track, params)
         print(plan.describe(args.workers, core.max_threads()), file=sys.stderr, flush=True)
+        check_memory(plan, args.workers, max_memory)
         if args.dry_run:
             return 0
         start = time.perf_counter()
