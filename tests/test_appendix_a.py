@@ -272,8 +272,8 @@ def test_cli_writes_the_study_outputs_and_resumes(tmp_path, monkeypatch, capsys)
     assert capsys.readouterr().out.count("(stored)") == 4
 
 
-def test_cli_rejects_unknown_systems(tmp_path) -> None:
+def test_cli_rejects_unknown_systems(tmp_path, capsys) -> None:
     from hjspar.cli import experiment
 
-    with pytest.raises(SystemExit, match="unknown"):
-        experiment.main(["appendix-a", "-o", str(tmp_path), "--systems", "pendulum"])
+    assert experiment.main(["appendix-a", "-o", str(tmp_path), "--systems", "pendulum"]) == 2
+    assert "hjspar-experiment appendix-a: error: --systems: unknown ['pendulum']" in capsys.readouterr().err

@@ -14,7 +14,7 @@ from typing import IO
 
 import numpy as np
 
-__all__ = ["NpyHeader", "check_npy_file", "npz_array"]
+__all__ = ["NpyHeader", "check_npy_file", "npz_array", "require_npz"]
 
 # deflate compresses at most ~1032:1; an entry claiming more is not a real array
 _MAX_DEFLATE_RATIO = 1100
@@ -97,3 +97,19 @@ def npz_array(
             f"{header.data_bytes:,}"
         )
     return data[key]
+
+
+def require_npz(path: str | os.PathLike[str]) -> None:
+    """Raises ValueError unless ``path`` is a NumPy ``.npz`` archive, saying what it is instead
+    (a ``.npy`` array or a CSV handed over by mistake); callers add the file and what they expected."""
+    if not os.path.exists(path):
+        raise ValueError("no such file")
+    if os.path.isdir(path):
+        raise ValueError("it is a directory")
+    if zipfile.is_zipfile(path):
+        return
+    with open(path, "rb") as f:
+        start = f.read(6)
+    if start == b"\x93NUMPY":
+        raise ValueError("it is a NumPy .npy array, not an .npz archive")
+    raise ValueError("it is not an .npz archive (a CSV or text file, or a truncated download?)")

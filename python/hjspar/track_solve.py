@@ -18,7 +18,6 @@ import multiprocessing
 import os
 import shutil
 import sys
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable, Iterable
@@ -27,7 +26,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from hjspar._atomic import atomic_write
+from hjspar._atomic import atomic_write, check_writable_dir, check_writable_file
 from hjspar._native import core
 from hjspar._npy import npz_array
 from hjspar.segments import Segment, SolveParams, plan_segments, segment_l
@@ -128,17 +127,9 @@ def check_output(out: str | Path) -> None:
     partial = out.with_name(out.name + ".partial")
     if partial.exists() and not partial.is_dir():
         raise ValueError(f"{partial}: is a file, where the solve keeps its finished segments; move it away")
-    folder = out.parent.absolute()
-    while not folder.exists() and folder != folder.parent:  # the folders the solve would create
-        folder = folder.parent
-    if not folder.is_dir():
-        raise ValueError(f"{out}: cannot write there ({folder} is not a folder)")
-    try:  # creates nothing that stays: a probe file in the nearest existing folder
-        for where in (folder, partial) if partial.is_dir() else (folder,):
-            with tempfile.NamedTemporaryFile(dir=where, prefix=f".{out.name}.", suffix=".probe"):
-                pass
-    except OSError as err:
-        raise ValueError(f"{out}: cannot write there ({err.strerror or err})") from err
+    check_writable_file(out)
+    if partial.is_dir():
+        check_writable_dir(partial)
 
 
 def check_memory(plan: SolvePlan, workers: int, max_memory: int | None = None) -> int:

@@ -27,12 +27,13 @@ import numpy as np
 from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar._native import core
-from hjspar._npy import npz_array
+from hjspar._npy import npz_array, require_npz
 from hjspar.segments import Segment, SolveParams
 from hjspar.track import Track
 
 __all__ = [
     "TrackValue",
+    "check_track_value_file",
     "load_track_value",
     "TRACK_VALUE_FORMAT",
     "TRACK_VALUE_VERSION",
@@ -167,15 +168,10 @@ def load_track_value(path: str | os.PathLike[str]) -> TrackValue:
     """
     path = Path(path)
     try:
+        require_npz(path)
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
             size = os.fstat(f.fileno()).st_size
-            meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
-            if not isinstance(meta, dict):
-                raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
-            if meta.get("format") != TRACK_VALUE_FORMAT:
-                raise ValueError(f"format is {meta.get('format')!r}, expected {TRACK_VALUE_FORMAT!r}")
-            if meta.get("version") != TRACK_VALUE_VERSION:
-                raise ValueError(f"format version {meta.get('version')} is not supported")
+            meta = _metadata(data, size)
             segments = [Segment.from_dict(d) for d in meta["segments"]]
             values = [_segment_values(data, s, size) for s in segments]
             points = npz_array(data, "track_points", "track_points", dtypes=("float64",), archive_bytes=size)
@@ -183,21 +179,40 @@ def load_track_value(path: str | os.PathLike[str]) -> TrackValue:
             fingerprint = meta["track"]["fingerprint"]
             params = SolveParams.from_dict(meta["params"])
             solve_info = meta.get("solve_info")
-    except (
-        OSError,
-        KeyError,
-        ValueError,
-        TypeError,
-        AttributeError,
-        zipfile.BadZipFile,
-        json.JSONDecodeError,
-        EOFError,
-    ) as err:
+    except _ERRORS as err:
         reason = f"the metadata has no {err.args[0]!r}" if isinstance(err, KeyError) and err.args else err
         raise ValueError(f"{path}: not a complete hjspar track value file ({reason})") from err
     if track.fingerprint != fingerprint:
         raise ValueError(f"{path}: the stored track does not match its recorded fingerprint")
     return TrackValue(track, params, segments, values, solve_info)
+
+
+_ERRORS = (OSError, KeyError, ValueError, TypeError, AttributeError, zipfile.BadZipFile, EOFError)
+
+
+def _metadata(data: np.lib.npyio.NpzFile, size: int) -> dict:
+    meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
+    if not isinstance(meta, dict):
+        raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
+    if meta.get("format") != TRACK_VALUE_FORMAT:
+        raise ValueError(f"format is {meta.get('format')!r}, expected {TRACK_VALUE_FORMAT!r}")
+    if meta.get("version") != TRACK_VALUE_VERSION:
+        raise ValueError(f"format version {meta.get('version')} is not supported")
+    return meta
+
+
+def check_track_value_file(path: str | os.PathLike[str]) -> dict:
+    """The metadata of a track value file, read without its arrays: a quick check, before a long
+    job, that a path names an ``hjspar-solve`` output (ValueError naming the file otherwise)."""
+    try:
+        require_npz(path)
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
+            meta = _metadata(data, os.fstat(f.fileno()).st_size)
+            [Segment.from_dict(d) for d in meta["segments"]]
+            return meta
+    except _ERRORS as err:
+        reason = f"the metadata has no {err.args[0]!r}" if isinstance(err, KeyError) and err.args else err
+        raise ValueError(f"{path}: not a complete hjspar track value file ({reason})") from err
 
 
 def _segment_values(data: np.lib.npyio.NpzFile, segment: Segment, archive_bytes: int) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar._native import core
-from hjspar._npy import npz_array
+from hjspar._npy import npz_array, require_npz
 from hjspar.dynamics import Dynamics, dynamics_from_dict
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
@@ -115,6 +115,7 @@ def load_value(path: str | os.PathLike[str]) -> Value:
     (array headers against the grid and the file's bytes before anything is allocated)."""
     path = Path(path)
     try:
+        require_npz(path)
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
             size = os.fstat(f.fileno()).st_size
             meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))

@@ -6,8 +6,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from hjspar._atomic import check_writable_dir
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.data.collect import collect
 from hjspar.data.dataset import open_dataset
+from hjspar.track_value import check_track_value_file
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,6 +42,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\r{done:,} / {target:,} records", end="", file=sys.stderr, flush=True)
 
     try:
+        check_track_value_file(args.value)
+        check_writable_dir(args.output)
         report = collect(
             args.output,
             track=args.track,
@@ -52,9 +57,8 @@ def main(argv: list[str] | None = None) -> int:
             resume=args.resume,
             progress=progress,
         )
-    except ValueError as err:
-        print(f"hjspar-collect: error: {err}", file=sys.stderr)
-        return 2
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-collect", err)
     except KeyboardInterrupt:
         print(
             "\nhjspar-collect: interrupted; completed shards are kept: rerun with --resume", file=sys.stderr

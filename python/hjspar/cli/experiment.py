@@ -13,8 +13,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from hjspar._atomic import atomic_write
+from hjspar._atomic import atomic_write, check_writable_dir
 from hjspar.cli import experiment_table1
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.provenance import git_commit, provenance
 
 
@@ -120,18 +121,19 @@ def _run_appendix_a(args: argparse.Namespace) -> int:
     started, commit = time.time(), git_commit()
     unknown = [s for s in args.systems if s not in study.SYSTEMS]
     if unknown or not args.systems:
-        raise SystemExit(f"--systems: unknown {unknown}; choose from {','.join(study.SYSTEMS)}")
+        raise ValueError(f"--systems: unknown {unknown}; choose from {','.join(study.SYSTEMS)}")
     bad_tau = [t for t in args.taus if not 0 < t <= 1]
     if bad_tau or not args.taus:
-        raise SystemExit(f"--taus: each must lie in (0, 1], got {args.taus}")
+        raise ValueError(f"--taus: each must lie in (0, 1], got {args.taus}")
     methods = {"vanilla": False, "clipped": True}
     if not args.methods or any(m not in methods for m in args.methods):
-        raise SystemExit(f"--methods: expected vanilla and/or clipped, got {args.methods}")
+        raise ValueError(f"--methods: expected vanilla and/or clipped, got {args.methods}")
     if args.gamma_max is not None and not 0.9 <= args.gamma_max < 1:
-        raise SystemExit(f"--gamma-max: must lie in [0.9, 1), got {args.gamma_max}")
+        raise ValueError(f"--gamma-max: must lie in [0.9, 1), got {args.gamma_max}")
     if args.average_rate is not None and not 0 <= args.average_rate <= 1:
-        raise SystemExit(f"--average-rate: must lie in [0, 1], got {args.average_rate}")
+        raise ValueError(f"--average-rate: must lie in [0, 1], got {args.average_rate}")
     out: Path = args.output
+    check_writable_dir(out)
     out.mkdir(parents=True, exist_ok=True)
 
     evaluation, ground_truth = {}, {}
@@ -226,7 +228,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.argv = argv
-    return args.handler(args)
+    try:
+        return args.handler(args)
+    except USAGE_ERRORS as err:
+        return report_error(f"hjspar-experiment {argv[0]}", err)
 
 
 if __name__ == "__main__":

@@ -8,9 +8,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hjspar._atomic import atomic_write
+from hjspar._atomic import atomic_write, check_writable_dir
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.provenance import git_commit, provenance
 from hjspar.experiments.table1 import AGENTS, DEFAULT_AGENTS, Job, RunInterrupted, Table1Config, run_table1
+from hjspar.track_value import check_track_value_file
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
             path = getattr(args, name)
             if path is not None and not args.report_only and not path.is_file():
                 raise ValueError(f"--{name}: no such file: {path}")
+        if not args.report_only:
+            check_track_value_file(args.value)
+        check_writable_dir(args.output)
 
         def progress(job: Job, result: dict[str, Any]) -> None:
             print(
@@ -86,9 +91,8 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             report_only=args.report_only,
         )
-    except ValueError as err:
-        print(f"hjspar-experiment table1: error: {err}", file=sys.stderr)
-        return 2
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-experiment table1", err)
     except (KeyboardInterrupt, RunInterrupted):
         print("\nhjspar-experiment table1: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hjspar._atomic import atomic_write
+from hjspar._atomic import atomic_write, check_writable_file
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.track_value import TrackValue, load_track_value
 
 
@@ -101,12 +102,12 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--headings: give at least one heading")
         if args.window <= 0 or args.resolution <= 0:
             raise ValueError("--window and --resolution must be positive")
+        check_writable_file(args.output)
         value = load_track_value(args.value)
         s = tightest_corner(value) if args.s is None else args.s
         out = draw(value, s, args.speed, headings, args.margin, args.window, args.resolution, args.output)
-    except ValueError as err:
-        print(f"hjspar-plot: error: {err}", file=sys.stderr)
-        return 2
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-plot", err)
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

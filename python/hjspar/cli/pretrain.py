@@ -17,6 +17,8 @@ from pathlib import Path
 
 import torch
 
+from hjspar._atomic import check_writable_file
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.nn.features import FeatureExtractor, select_device
 
 
@@ -60,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from hjspar.data import open_dataset
 
+        check_writable_file(args.output)
         if args.threads is not None:
             if args.threads < 1:
                 raise ValueError("--threads: expected >= 1")
@@ -97,9 +100,8 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"wrote {args.output}, {args.output.with_suffix('.json')}, {args.output.with_suffix('.md')}"
             )
-    except ValueError as err:
-        print(f"hjspar-pretrain: error: {err}", file=sys.stderr)
-        return 2
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-pretrain", err)
     except KeyboardInterrupt:
         print("hjspar-pretrain: interrupted (the VAE keeps its last finished epoch)", file=sys.stderr)
         return 130

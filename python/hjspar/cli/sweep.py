@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from hjspar._atomic import atomic_write
+from hjspar._atomic import atomic_write, check_writable_dir
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.margin_sweep import (
     SweepConfig,
     SweepRun,
@@ -18,6 +19,7 @@ from hjspar.experiments.margin_sweep import (
     summary_table,
 )
 from hjspar.experiments.provenance import git_commit, provenance
+from hjspar.track_value import check_track_value_file
 
 DEFAULT_MARGINS = "none,0,1,2,3,3.2,3.8,4.2,4.6,5"
 
@@ -59,8 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         margins = parse_margins(args.margins)
         if args.seeds < 1:
             raise ValueError(f"--seeds: expected >= 1, got {args.seeds}")
-        if not args.value.is_file():
-            raise ValueError(f"--value: no such file: {args.value}")
+        check_track_value_file(args.value)
+        check_writable_dir(args.output)
         config = SweepConfig(
             track=args.track,
             value=str(args.value),
@@ -81,16 +83,15 @@ def main(argv: list[str] | None = None) -> int:
             )
 
         rows = run_sweep(config, args.output, workers=args.workers, progress=progress)
-    except ValueError as err:
-        print(f"hjspar-sweep: error: {err}", file=sys.stderr)
-        return 2
-    table = summary_table(rows)
-    with atomic_write(args.output / "sweep.md", "w") as f:
-        f.write(table)
-    title = f"SafeRandom on {Path(args.track).stem} ({args.dynamics} car, creep {args.creep_speed:g} m/s)"
-    plot_sweep(rows, args.output / "fig7.png", title=title)
-    with atomic_write(args.output / "command.txt", "w") as f:
-        f.write(provenance("hjspar-sweep", argv, started, commit))
+        table = summary_table(rows)
+        with atomic_write(args.output / "sweep.md", "w") as f:
+            f.write(table)
+        title = f"SafeRandom on {Path(args.track).stem} ({args.dynamics} car, creep {args.creep_speed:g} m/s)"
+        plot_sweep(rows, args.output / "fig7.png", title=title)
+        with atomic_write(args.output / "command.txt", "w") as f:
+            f.write(provenance("hjspar-sweep", argv, started, commit))
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-sweep", err)
     print(table)
     print(f"{len(rows)} runs in {args.output} ({time.time() - started:.0f} s)")
     return 0

@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from hjspar._atomic import check_writable_dir
+from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.training.config import PRESETS, TrainConfig, preset
 
 
@@ -89,26 +91,34 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return config
 
 
+def _saved_config(rundir: Path) -> TrainConfig:
+    """The configuration a run saved (``--resume``), or a ValueError naming its file."""
+    path = rundir / "config.json"
+    if not path.exists():
+        raise ValueError(f"{rundir}: no run to resume (expected {path})")
+    try:
+        return TrainConfig.from_dict(json.loads(path.read_text()))
+    except (ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a valid run configuration ({err})") from err
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         from hjspar.training.trainer import Trainer
 
         if args.resume:
-            path = args.output / "config.json"
-            if not path.exists():
-                raise ValueError(f"{args.output}: no run to resume (expected {path})")
-            config = TrainConfig.from_dict(json.loads(path.read_text()))
+            config = _saved_config(args.output)
         else:
+            check_writable_dir(args.output)
             config = config_from_args(args)
         trainer = Trainer(config, args.output, resume=args.resume, progress=not args.no_progress)
         try:
             status = trainer.run()
         finally:
             trainer.close()
-    except ValueError as err:
-        print(f"hjspar-train: error: {err}", file=sys.stderr)
-        return 2
+    except USAGE_ERRORS as err:
+        return report_error("hjspar-train", err)
     except KeyboardInterrupt:  # before the loop took over Ctrl-C (setup, resume replay)
         print("hjspar-train: interrupted before training started; nothing was changed", file=sys.stderr)
         return 130

@@ -32,9 +32,15 @@ def select_device(name: str = "auto") -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     try:
-        return torch.device(name)
+        device = torch.device(name)
     except RuntimeError as err:
         raise ValueError(f"device: {err}") from err
+    if device.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {name!r}: this torch build sees no CUDA GPU; use cpu or auto")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise ValueError(f"device {name!r}: there are {torch.cuda.device_count()} CUDA GPU(s)")
+    return device
 
 
 def save_vae(vae: VAE, path: str | os.PathLike[str], info: Mapping[str, Any] | None = None) -> Path:
@@ -59,8 +65,11 @@ def load_vae(path: str | os.PathLike[str], device: torch.device | str = "cpu") -
         raise ValueError(f"{path}: not a readable VAE file ({err})") from err
     if not isinstance(payload, dict) or payload.get("format") != VAE_FORMAT:
         raise ValueError(f"{path}: not an hjspar VAE file (expected format {VAE_FORMAT!r})")
-    vae = VAE(int(payload["latent_dim"]))
-    vae.load_state_dict(payload["state_dict"])
+    try:
+        vae = VAE(int(payload["latent_dim"]))
+        vae.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, RuntimeError) as err:
+        raise ValueError(f"{path}: a damaged VAE file ({' '.join(str(err).split())[:300]})") from err
     return vae.to(device).eval()
 
 

@@ -10,6 +10,7 @@ the track edge at ``obs`` (m, measured before the step; the safety Bellman targe
 from __future__ import annotations
 
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -118,12 +119,12 @@ class ReplayBuffer:
     @classmethod
     def load(cls, path: str | os.PathLike[str], seed: int = 0) -> ReplayBuffer:
         try:
-            with np.load(path, allow_pickle=False) as data:
+            with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
                 capacity, obs_dim, action_dim, position, size = (int(v) for v in data["meta"])
                 buffer = cls(capacity, obs_dim, action_dim, seed)
                 for name in FIELDS:
                     getattr(buffer, name)[:size] = data[name]
-        except (OSError, KeyError, ValueError, EOFError) as err:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as err:
             raise ValueError(f"{path}: not a complete replay buffer file ({err})") from err
         buffer.position, buffer.size = position, size
         return buffer

@@ -21,6 +21,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import shutil
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -169,11 +170,14 @@ class Trainer:
             raise ValueError(f"{self.rundir}: holds a checkpoint already; pass --resume or pick a new RUNDIR")
         if resume:
             check_resumable(self.checkpoint_dir)
+        created = not self.rundir.exists()
         self._lock = RunLock(self.rundir)
         try:
             self._open(resume)
         except BaseException:
             self._lock.release()
+            if created:  # a refused new run leaves no directory behind
+                shutil.rmtree(self.rundir, ignore_errors=True)
             raise
         self.writer = ScalarWriter(self.rundir, purge_step=self.step if resume else None)
         self.progress_enabled = progress
