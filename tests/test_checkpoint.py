@@ -28,6 +28,7 @@ class _RunsCode:
 
 def _config(**fields: object):  # noqa: ANN202 (a TrainConfig)
     base = dict(track="oval", steps=20, warmup_steps=10, eval_interval=100, log_interval=10)
+    base |= {"eval_max_steps": 200, "overlap_env_step": False}  # short laps, no env worker process
     return preset("sac", **(base | fields))
 
 
@@ -136,3 +137,13 @@ def test_a_resume_refuses_a_changed_input_file(tmp_path: Path, oval_value_file: 
         f.write(b"\0")
     with pytest.raises(ValueError, match="oval.hjv: changed since the run started"):
         Trainer(_config(value=str(value)), rundir, resume=True, progress=False)
+
+
+def test_a_run_shorter_than_the_eval_interval_still_ends_evaluated(tmp_path: Path) -> None:
+    _finished_run(tmp_path / "run")  # 20 steps, eval_interval 100
+    rows = (tmp_path / "run" / "eval.csv").read_text().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("20,")
+    resumed = Trainer(_config(), tmp_path / "run", resume=True, progress=False)
+    resumed.run()  # nothing left to train: the evaluation is not repeated
+    resumed.close()
+    assert len((tmp_path / "run" / "eval.csv").read_text().splitlines()) == 2

@@ -171,3 +171,20 @@ def test_the_collect_cli_names_a_missing_value_file(
     args = ["--track", "oval", "--value", str(missing), "--steps", "10", "-o", str(tmp_path / "ds")]
     assert collect_main(args) == 2
     assert str(missing) in capsys.readouterr().err
+
+
+def test_collection_reports_progress_within_an_episode(tmp_path: Path, oval_value_file: Path) -> None:
+    calls: list[tuple[int, int]] = []
+    collect(
+        tmp_path / "ds",
+        track="oval",
+        value=oval_value_file,
+        margin=4.2,
+        dynamics="kinematic",  # the nominal model: the shield keeps the car on track
+        steps=350,
+        max_episode_steps=5000,
+        progress=lambda done, target: calls.append((done, target)),
+    )
+    finals = np.flatnonzero(open_dataset(tmp_path / "ds")["final"][:])
+    assert finals[0] == 349  # one episode, cut by the budget: no episode ended before
+    assert calls == [(100, 350), (200, 350), (300, 350), (350, 350)]

@@ -93,6 +93,8 @@ def test_step_determinism_for_a_seed(oval_csv: str) -> None:
         ([0.0, 1.5], "accel"),
         ([-2.0, 0.0], "steer"),
         ([0.0, 0.0, 0.0], "shape"),
+        ([-1.0000001, 0.0], r"steer: expected a number in \[-1, 1\], got -1.0000001"),
+        ([0.0, 1 + 1e-12], r"accel: .* got 1.000000000001"),
     ],
 )
 def test_bad_actions_raise_clear_errors(oval_csv: str, action: list[float], match: str) -> None:
@@ -309,3 +311,21 @@ def test_episode_video_is_written_as_a_gif(oval_csv: str, tmp_path: Path) -> Non
         assert gif.n_frames == 5 and gif.size == (64, 48)
     with pytest.raises(ValueError, match="frames"):
         save_gif([frames[0], frames[1][:10]], tmp_path / "bad.gif")
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"speed": 30.0}, r"options\['speed'\] needs options\['s'\]"),
+        ({"s": 10.0, "speed": 1e9}, r"options\['speed'\]: expected 0 to 100 m/s, got 1000000000.0"),
+        ({"s": 10.0, "speed": -1.0}, "expected 0 to 100"),
+        ({"s": 10.0, "speed": math.nan}, "expected 0 to 100"),
+        ({"s": 10.0, "sped": 3.0}, r"unknown \['sped'\]"),
+    ],
+)
+def test_reset_options_are_checked(oval_csv: str, options: dict, match: str) -> None:
+    env = RacingEnv(track=oval_csv, mode="eval", camera_width=16, camera_height=12)
+    with pytest.raises(ValueError, match=match):
+        env.reset(seed=0, options=options)
+    obs, info = env.reset(seed=0, options={"s": 10.0, "speed": 100.0})
+    assert env.observation_space.contains(obs) and info["speed"] == pytest.approx(100.0)

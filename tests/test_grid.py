@@ -34,3 +34,13 @@ def test_round_trips_through_dict() -> None:
 def test_degenerate_grids_are_rejected(lo, hi, shape, periodic, message) -> None:
     with pytest.raises(ValueError, match=message):
         hjspar.Grid(lo, hi, shape, periodic_dims=periodic)
+
+
+@pytest.mark.parametrize("shape", [(5.7, 5), (5, float("nan")), (5, True), (5, "five")])
+def test_a_shape_must_be_whole_node_counts(shape: tuple) -> None:
+    with pytest.raises(ValueError, match="node counts"):
+        hjspar.Grid([0, 0], [1, 1], shape)
+
+
+def test_integral_shape_entries_are_accepted() -> None:
+    assert hjspar.Grid([0, 0], [1, 1], (5.0, np.int64(7))).shape == (5, 7)

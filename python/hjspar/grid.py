@@ -10,6 +10,19 @@ import numpy as np
 from hjspar._native import core
 
 
+def _node_count(n: object) -> int:
+    """A shape entry as a whole number of nodes (5.7 is refused, not truncated to 5)."""
+    if isinstance(n, (bool, np.bool_)):
+        raise ValueError(f"Grid: shape entries are node counts, got {n!r}")
+    try:
+        value = float(n)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"Grid: shape entries are node counts, got {n!r}") from err
+    if not value.is_integer():
+        raise ValueError(f"Grid: shape entries are whole node counts, got {n!r}")
+    return int(value)
+
+
 class Grid:
     """A uniform N-dimensional grid of nodes.
 
@@ -26,7 +39,7 @@ class Grid:
         periodic_dims: Sequence[int] = (),
     ) -> None:
         lo_t, hi_t = tuple(float(v) for v in lo), tuple(float(v) for v in hi)
-        shape_t = tuple(int(n) for n in shape)
+        shape_t = tuple(_node_count(n) for n in shape)
         if not (len(lo_t) == len(hi_t) == len(shape_t)):
             raise ValueError(
                 f"Grid: lo, hi and shape need one entry per axis, got {len(lo_t)}, {len(hi_t)} "

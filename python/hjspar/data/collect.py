@@ -85,8 +85,8 @@ def collect(
     """Runs SafeRandom until the dataset at ``out`` holds ``steps`` records.
 
     Every environment step adds the record of the state it was taken from; every episode end
-    adds the final observation. ``progress`` is called with (records so far, target) after each
-    episode.
+    adds the final observation. ``progress`` is called with (records so far, target) every
+    ``PROGRESS_EVERY`` records and at the end (an episode can hold thousands of records).
     """
     if steps < 1:
         raise ValueError(f"steps: expected >= 1, got {steps}")
@@ -101,18 +101,41 @@ def collect(
     with DatasetWriter(out, metadata, shard_size=shard_size, resume=resume) as writer:
         initial = writer.records
         episode = writer.next_episode
+        report = _progress_every(PROGRESS_EVERY, progress, steps)
         while writer.records < steps:
-            _run_episode(env, writer, episode, seed, steps)
+            _run_episode(env, writer, episode, seed, steps, report)
             finished += 1
             episode += 1
-            if progress is not None:
-                progress(writer.records, steps)
+        if progress is not None:
+            progress(writer.records, steps)
         records = writer.records
     env.close()
     return CollectionReport(records, records - initial, finished, time.perf_counter() - start_time)
 
 
-def _run_episode(env: SafetyShield, writer: DatasetWriter, episode: int, seed: int, budget: int) -> None:
+PROGRESS_EVERY = 100  # records between progress calls
+
+
+def _progress_every(
+    every: int, progress: Callable[[int, int], None] | None, target: int
+) -> Callable[[int], None]:
+    """A per-record hook calling ``progress(records, target)`` every ``every`` records."""
+
+    def report(records: int) -> None:
+        if progress is not None and records % every == 0:
+            progress(records, target)
+
+    return report
+
+
+def _run_episode(
+    env: SafetyShield,
+    writer: DatasetWriter,
+    episode: int,
+    seed: int,
+    budget: int,
+    report: Callable[[int], None] = lambda records: None,
+) -> None:
     """One SafeRandom episode (stopped early, unfinished, when the record budget is reached)."""
     seeds = np.random.SeedSequence([seed, episode]).generate_state(2)
     agent = RandomAgent(int(seeds[1]))
@@ -137,6 +160,7 @@ def _run_episode(env: SafetyShield, writer: DatasetWriter, episode: int, seed: i
                 "violation": False,
             }
         )
+        report(writer.records)
         info = next_info
         if terminated or truncated:
             writer.append(

@@ -19,6 +19,8 @@ ACCELERATION_SLICE = slice(6, 9)  # acceleration incl. gravity in the L2R state
 # Finite bounds far beyond anything the car reaches (m/s; m, N m, ... in the state).
 SPEED_BOUND = 1e3
 STATE_BOUND = 1e6
+SPAWN_SPEED_MAX = 100.0  # m/s a reset may roll at: beyond the car's top speed, well inside SPEED_BOUND
+RESET_OPTIONS = ("s", "speed")
 
 __all__ = ["L2R_STATE_SIZE", "RacingEnv", "action_space", "observation_space"]
 
@@ -38,6 +40,26 @@ def observation_space(height: int, width: int, segmentation: bool = False) -> sp
     if segmentation:
         observation["segmentation"] = spaces.Box(0, 7, shape=(height, width), dtype=np.uint8)
     return spaces.Dict(observation)
+
+
+def _spawn_options(options: dict[str, Any] | None) -> tuple[float, float | None] | None:
+    """(s, speed or None) of ``reset(options=...)``, or None for the mode's own spawn."""
+    if not options:
+        return None
+    unknown = sorted(set(options) - set(RESET_OPTIONS))
+    if unknown:
+        raise ValueError(f"options: unknown {unknown}; reset takes {list(RESET_OPTIONS)}")
+    if "s" not in options:
+        raise ValueError("options['speed'] needs options['s']: the arc length to spawn at")
+    s = float(options["s"])
+    if not np.isfinite(s):
+        raise ValueError(f"options['s']: expected a finite arc length, got {options['s']!r}")
+    if "speed" not in options:
+        return s, None
+    speed = float(options["speed"])
+    if not 0.0 <= speed <= SPAWN_SPEED_MAX:
+        raise ValueError(f"options['speed']: expected 0 to {SPAWN_SPEED_MAX:g} m/s, got {options['speed']!r}")
+    return s, speed
 
 
 class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -78,7 +100,8 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     fixed poses along the track (drawn once per track); ``mode="eval"``: the start line. The car
     starts at rest (``spawn_speed``), heading along the centreline.
     ``reset(options={"s": s, "speed": v})`` spawns at arc length ``s`` (optionally rolling at
-    ``v`` m/s) instead.
+    ``v`` m/s, 0 to ``SPAWN_SPEED_MAX`` = 100) instead; other keys, or ``speed`` without ``s``,
+    raise ``ValueError``.
 
     ## Episode End
     Terminated on success (``laps`` laps covered, 1 by default), out of bounds (2 or more of the
@@ -161,11 +184,10 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         spawn_seed = int(self.np_random.integers(0, 2**63 - 1))
-        if options and "s" in options:
-            s = float(options["s"])
-            if not np.isfinite(s):
-                raise ValueError(f"options['s']: expected a finite arc length, got {options['s']!r}")
-            result = self._race.reset_at(s, float(options.get("speed", self.config.spawn_speed)))
+        spawn = _spawn_options(options)
+        if spawn is not None:
+            s, speed = spawn
+            result = self._race.reset_at(s, self.config.spawn_speed if speed is None else speed)
         else:
             result = self._race.reset(spawn_seed)
         self._done = False
@@ -234,7 +256,10 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action: expected shape (2,) [steer, accel], got shape {a.shape}")
-        return float(a[0]), float(a[1])  # range and NaN are checked in C++ (ValueError)
+        for name, v in zip(("steer", "accel"), a.tolist(), strict=True):
+            if not -1.0 <= v <= 1.0:  # NaN fails too; repr shows -1.0000001 as it is, not as -1
+                raise ValueError(f"action {name}: expected a number in [-1, 1], got {v!r}")
+        return float(a[0]), float(a[1])
 
     def _observe(self) -> dict[str, np.ndarray]:
         image = np.empty(self._image_shape, dtype=np.uint8)

@@ -4,8 +4,9 @@ Per step: pick the action for the current observation vector (encoded once, at t
 step) -- uniform exploration during warm-up, then the learner's --, let the safety layer
 intervene (SPAR's learned critic, or SafeSAC's HJ shield inside the env), step, encode the next
 frame once with the frozen VAE, store the transition, write the penalty over the previous
-transition if this step was an intervention, and update. Every ``eval_interval`` steps one
-deterministic lap from the start line on a separate env goes to RUNDIR/eval.csv.
+transition if this step was an intervention, and update. Every ``eval_interval`` steps, and at
+the end of the run, one deterministic lap from the start line on a separate env goes to
+RUNDIR/eval.csv.
 
 RUNDIR holds ``config.json``, ``inputs.json`` (the hashes of the value, VAE and critic files),
 ``eval.csv``, ``episodes.csv``, TensorBoard events and ``checkpoint/`` (networks, optimisers,
@@ -500,6 +501,8 @@ class Trainer:
                     window_start, window_step = now, self.step
                 if self.step % cfg.checkpoint_interval == 0 and self.step < stop_at:
                     self.save_checkpoint()
+            if self.step == cfg.steps and not self._stop_requested and not self._evaluated_now():
+                self.evaluate()  # a run always ends evaluated, whatever --eval-interval
             if self._stop_requested:
                 status = "interrupted"
             self.save_checkpoint()  # inside: a second Ctrl-C cannot cut it short
@@ -507,9 +510,11 @@ class Trainer:
         self.writer.flush()
         return status
 
+    def _evaluated_now(self) -> bool:
+        return bool(self.eval_rows) and self.eval_rows[-1]["step"] == self.step
+
     def _evaluation_due(self) -> bool:
-        done = bool(self.eval_rows) and self.eval_rows[-1]["step"] == self.step
-        return self.step > 0 and self.step % self.config.eval_interval == 0 and not done
+        return self.step > 0 and self.step % self.config.eval_interval == 0 and not self._evaluated_now()
 
     def close(self) -> None:
         """Closes the logs and the envs (and so the env worker process)."""
