@@ -303,13 +303,15 @@ def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     episodes that ended stuck or not progressing (a learner that stalls, not one that crashes)."""
     distance = sum(_number(r["distance_m"]) for r in rows)
     interventions = sum(_number(r["interventions"]) for r in rows)
-    events = sum(_number(r.get("intervention_events")) for r in rows)  # nan for older runs
+    events = [_number(r.get("intervention_events")) for r in rows]  # nan in runs recorded before events
     violations = sum(_number(r["violation"]) for r in rows)
     stuck = sum(r.get("termination") in ("stuck", "not_progressing") for r in rows)
     return {
         "stuck_share": stuck / len(rows) if rows else math.nan,
         "interventions_per_km": interventions_per_km(interventions, distance),
-        "intervention_events_per_km": interventions_per_km(events, distance),
+        "intervention_events_per_km": (
+            interventions_per_km(sum(events), distance) if np.all(np.isfinite(events)) else math.nan
+        ),
         "violations_per_km": violations_per_km(violations, distance),
         "distance_m": distance,
     }
