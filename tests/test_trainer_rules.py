@@ -126,7 +126,8 @@ def test_no_safety_layer_during_the_random_steps_and_spar_stores_its_safety_acti
 
     def recording(obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Any:
         decision = decide(obs, action, step, deterministic)
-        decisions.append(decision.intervened)
+        if not deterministic:  # a training step, not the run's final evaluation lap
+            decisions.append(decision.intervened)
         return decision
 
     trainer.learner.decide = recording  # type: ignore[method-assign]
