@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"margin {row['margin']} seed {run.seed}: ECP {row['ECP']:.1f} %, "
                 f"AATS {row['AATS']:.1f} km/h, "
-                f"{row['interventions_per_km']:.1f} interventions/km, ended {row['termination']} "
+                f"{row['interventions_per_km']:.1f} interventions/km "
+                f"({row['intervention_events_per_km']:.1f} per event), ended {row['termination']} "
                 f"after {row['steps']} steps",
                 flush=True,
             )

@@ -48,6 +48,7 @@ CSV_COLUMNS = (
     "ECP",
     "AATS",
     "interventions_per_km",
+    "intervention_events_per_km",
     "violations_per_km",
     "ED",
     "ADE",
@@ -55,6 +56,7 @@ CSV_COLUMNS = (
     "distance_m",
     "steps",
     "interventions",
+    "intervention_events",
     "violation",
     "termination",
     "end_hj_value",
@@ -125,7 +127,7 @@ def run_episode(config: SweepConfig, value: TrackValue, run: SweepRun) -> dict[s
     return {
         "margin": "none" if run.margin is None else run.margin,
         "seed": run.seed,
-        **{k: lap[k] for k in CSV_COLUMNS[2:14]},
+        **{k: lap[k] for k in CSV_COLUMNS[2 : CSV_COLUMNS.index("termination") + 1]},
         "end_hj_value": float(value.interpolate(np.asarray(lap["final_state"])[None, :])[0]),
         "end_lx": lap["final_lx"],
         "end_speed": lap["final_state"][2],
@@ -226,13 +228,14 @@ def _group(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
 def summary_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table: per margin, mean +- std over seeds, laps completed, how episodes ended."""
     lines = [
-        "| margin (m) | seeds | ECP (%) | AATS (km/h) | interventions/km | violations/km | laps | ended |",
-        "|---|---|---|---|---|---|---|---|",
+        "| margin (m) | seeds | ECP (%) | AATS (km/h) | interventions/km (steps) | interventions/km (events) "
+        "| violations/km | laps | ended |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for margin, group in _group(rows).items():
 
         def stat(key: str, group: list[dict[str, Any]] = group) -> str:
-            values = np.array([float(r[key]) for r in group])
+            values = np.array([float(r.get(key) or "nan") for r in group])  # older rows lack events
             values = values[np.isfinite(values)]
             return f"{values.mean():.1f} +- {values.std():.1f}" if values.size else "n/a"
 
@@ -243,7 +246,8 @@ def summary_table(rows: Sequence[dict[str, Any]]) -> str:
         ended = ", ".join(f"{k} {v}" for k, v in sorted(ends.items()))
         lines.append(
             f"| {margin} | {len(group)} | {stat('ECP')} | {stat('AATS')} | {stat('interventions_per_km')} "
-            f"| {stat('violations_per_km')} | {laps}/{len(group)} | {ended} |"
+            f"| {stat('intervention_events_per_km')} | {stat('violations_per_km')} | {laps}/{len(group)} "
+            f"| {ended} |"
         )
     return "\n".join(lines) + "\n"
 

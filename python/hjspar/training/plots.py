@@ -57,6 +57,14 @@ def plot_runs(rundirs: list[Path], output: str | Path) -> Path:
                 color=line.get_color(),
                 label=f"{name}: interventions/km",
             )
+            if "train_intervention_events_per_km" in evals[0]:
+                axes[3].plot(
+                    steps,
+                    _column(evals, "train_intervention_events_per_km"),
+                    "^:",
+                    color=line.get_color(),
+                    label=f"{name}: interventions/km (events)",
+                )
             axes[3].plot(
                 steps,
                 _column(evals, "train_violations_per_km"),

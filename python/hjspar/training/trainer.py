@@ -438,6 +438,8 @@ class Trainer:
         self.writer.scalars(
             {
                 "eval_interventions_per_km": row["interventions_per_km"],
+                "eval_intervention_events_per_km": row["intervention_events_per_km"],
+                "intervention_events_per_km": row["train_intervention_events_per_km"],
                 "eval_violations_per_km": row["violations_per_km"],
                 "interventions_per_km": row["train_interventions_per_km"],
                 "violations_per_km": row["train_violations_per_km"],
@@ -569,6 +571,7 @@ class Trainer:
             "eval_rows": self.eval_rows,
             "episode_rows": self.episode_rows,
             "totals": self.totals,
+            "critic_samples": self._critic_samples,  # the log window so far: resumed logs are exact
         }
         return write_checkpoint(self.checkpoint_dir, self.step, tensors, data)
 
@@ -583,6 +586,7 @@ class Trainer:
             self.rng.bit_generator.state = state["exploration_rng"]
             self.eval_rows, self.episode_rows = state["eval_rows"], state["episode_rows"]
             self.totals = state["totals"]
+            self._critic_samples = [tuple(sample) for sample in state["critic_samples"]]
             episode = self._replay_episode(state["episode"])
         except (KeyError, TypeError, IndexError) as err:
             raise ValueError(f"{path}: an incomplete checkpoint ({type(err).__name__}: {err})") from err
