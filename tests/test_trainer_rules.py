@@ -172,3 +172,16 @@ def test_binned_gap_of_the_learned_and_the_hj_value() -> None:
     assert all(r["step"] == 7 and r["by"] == "speed" for r in rows)
     with pytest.raises(ValueError, match="same shape"):
         binned_gap(gap, speed[:2], SPEED_EDGES, 0, "speed")
+
+
+def test_the_spar_presets_carry_their_switches() -> None:
+    from hjspar.agents import SPAR
+
+    release = preset("spar", critic="critic.pt")
+    assert release.spar.safety_actor == "squashed_gaussian" and release.spar.pretrained_actor
+    assert release.penalty_per == "event" and release.store_interventions and release.random_steps == 5000
+    assert not preset("spar_critic_warm_start", critic="critic.pt").spar.pretrained_actor
+    deterministic = preset("spar_deterministic", critic="critic.pt").spar
+    assert SPAR(deterministic).safety_actor_target is not None
+    safesac = preset("safesac", value="v.hjv")
+    assert safesac.penalty_per == "event" and not safesac.store_interventions and safesac.random_steps == 2000

@@ -10,6 +10,9 @@
   penalty once per intervention, the safety policy's transitions stored, 5,000 random steps.
 - ``spar_cold``: SPAR without the warm start (the paper's Sec. 5.1 ablation).
 - ``spar_algorithm1``: SPAR testing the performance action, Q_S(x, u) < eps, as Algorithm 1 prints.
+- ``spar_critic_warm_start``: SPAR warm-starting the critic only, pi_S from scratch (the release's
+  warm start; ``spar`` also starts pi_S from the pretrained file's safety actor, hjspar's addition).
+- ``spar_deterministic``: SPAR with Algorithm 1's deterministic pi_S and its target actor.
 """
 
 from __future__ import annotations
@@ -175,6 +178,16 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(intervention_test="performance_action"),
+    },
+    "spar_critic_warm_start": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(pretrained_actor=False),
+    },
+    "spar_deterministic": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(safety_actor="deterministic"),
     },
 }
 
