@@ -1,6 +1,9 @@
-// Dynamics models, with batched f(x, u), Hamiltonian and optimal control for NumPy states.
+// Dynamics models, with batched f(x, u, d), Hamiltonian, optimal control and worst disturbance
+// for NumPy states.
 #include <pybind11/numpy.h>
 #include <pybind11/stl.h>
+
+#include <array>
 
 #include "hjspar/dynamics.hpp"
 #include "hjspar/state.hpp"
@@ -39,9 +42,10 @@ Array rowwise(const Array& states, int state_dim, const Array& other, int other_
 
 template <class Model>
 void bind_common(py::class_<Model>& cls) {
-  constexpr int D = Model::kStateDim, U = Model::kControlDim;
+  constexpr int D = Model::kStateDim, U = Model::kControlDim, W = Model::kDisturbanceDim;
   cls.def_property_readonly_static("state_dim", [](py::object) { return D; })
       .def_property_readonly_static("control_dim", [](py::object) { return U; })
+      .def_property_readonly_static("disturbance_dim", [](py::object) { return W; })
       .def(
           "f",
           [](const Model& m, const Array& states, const Array& controls) {
@@ -49,7 +53,20 @@ void bind_common(py::class_<Model>& cls) {
               m.dynamics(PointState<double>{x}, u, r);
             });
           },
-          py::arg("states"), py::arg("controls"), "Time derivative f(x, u) for (N, state_dim) states.")
+          py::arg("states"), py::arg("controls"), "Time derivative f(x, u, 0) for (N, state_dim) states.")
+      .def(
+          "f",
+          [](const Model& m, const Array& states, const Array& controls, const Array& disturbances) {
+            rows_of(disturbances, W, "disturbances");
+            if (disturbances.shape(0) != states.shape(0))
+              throw py::value_error("states and disturbances must have the same number of rows");
+            const double* d = disturbances.data();
+            return rowwise(states, D, controls, U, "controls", D, [&](const double* x, const double* u, double* r) {
+              m.dynamics(PointState<double>{x}, u, d + (x - states.data()) / D * W, r);
+            });
+          },
+          py::arg("states"), py::arg("controls"), py::arg("disturbances"),
+          "Time derivative f(x, u, d) for (N, state_dim) states.")
       .def(
           "hamiltonian",
           [](const Model& m, const Array& states, const Array& costates) {
@@ -66,7 +83,15 @@ void bind_common(py::class_<Model>& cls) {
               m.optimal_control(PointState<double>{x}, p, r);
             });
           },
-          py::arg("states"), py::arg("costates"), "argmax_u <f(x, u), p>.");
+          py::arg("states"), py::arg("costates"), "argmax_u min_d <f(x, u, d), p>.")
+      .def(
+          "worst_disturbance",
+          [](const Model& m, const Array& states, const Array& costates) {
+            return rowwise(states, D, costates, D, "costates", W, [&](const double* x, const double* p, double* r) {
+              m.worst_disturbance(PointState<double>{x}, p, r);
+            });
+          },
+          py::arg("states"), py::arg("costates"), "argmin_d <f(x, u, d), p>.");
 }
 
 }  // namespace
@@ -86,6 +111,19 @@ void register_dynamics(py::module_& m) {
   car.def(py::init<double, double, double, double, double, double, double>(), py::arg("wheelbase"),
           py::arg("accel_min"), py::arg("accel_max"), py::arg("steer_min"), py::arg("steer_max"),
           py::arg("speed_min"), py::arg("speed_max"))
+      .def(
+          "with_disturbance",
+          [](const KinematicCar& c, const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+            return c.with_disturbance(lo.data(), hi.data());
+          },
+          py::arg("lo"), py::arg("hi"), "The same car with the disturbance box [lo, hi] of (d_a, d_psi, w).")
+      .def_property_readonly("disturbance_lo",
+                             [](const KinematicCar& c) {
+                               return std::array<double, 3>{c.accel_dist_min, c.yaw_dist_min, c.lateral_dist_min};
+                             })
+      .def_property_readonly("disturbance_hi", [](const KinematicCar& c) {
+        return std::array<double, 3>{c.accel_dist_max, c.yaw_dist_max, c.lateral_dist_max};
+      })
       .def_readonly("wheelbase", &KinematicCar::wheelbase)
       .def_readonly("accel_min", &KinematicCar::accel_min)
       .def_readonly("accel_max", &KinematicCar::accel_max)

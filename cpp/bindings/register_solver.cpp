@@ -8,6 +8,7 @@
 #include <omp.h>
 #endif
 
+#include "hjspar/control_affine.hpp"
 #include "hjspar/interpolation.hpp"
 #include "hjspar/solver.hpp"
 #include "hjspar/state.hpp"
@@ -68,6 +69,78 @@ void bind_solve(py::module_& m) {
       },
       py::arg("dynamics"), py::arg("grid"), py::arg("l"), py::arg("horizons"), py::arg("config"),
       py::arg("progress") = py::none());
+}
+
+// solve_control_affine: a control-affine model from its samples on the grid. Each term is
+// (kind, row, col, value) with kind 0, 1, 2 for f, G, H and value a float (the same at every
+// node) or a 1-D array of l's dtype holding grid.size() + kSamplePadding samples.
+template <int D, class T>
+py::tuple solve_control_affine_typed(const Grid& grid, const CArray<T>& l, const std::vector<double>& horizons,
+                                     const SolverConfig& config, const py::object& progress, const py::list& terms,
+                                     const std::vector<double>& u_lo, const std::vector<double>& u_hi,
+                                     const std::vector<double>& d_lo, const std::vector<double>& d_hi) {
+  std::vector<AffineEntry<T>> entries[3];
+  std::vector<CArray<T>> keep_alive;  // the samples the model points into
+  for (const auto& item : terms) {
+    const auto term = item.cast<py::tuple>();
+    if (term.size() != 4) throw py::value_error("solve_control_affine: each term is (kind, row, col, value)");
+    const int kind = term[0].cast<int>();
+    if (kind < 0 || kind > 2) throw py::value_error("solve_control_affine: term kind must be 0 (f), 1 (G) or 2 (H)");
+    AffineEntry<T> e;
+    e.row = term[1].cast<int>();
+    e.col = term[2].cast<int>();
+    if (py::isinstance<py::array>(term[3])) {
+      if (!py::isinstance<CArray<T>>(term[3]))
+        throw py::value_error("solve_control_affine: samples must be C-contiguous arrays of l's dtype");
+      auto samples = term[3].cast<CArray<T>>();
+      if (samples.ndim() != 1 || samples.shape(0) != grid.size() + kSamplePadding)
+        throw py::value_error("solve_control_affine: samples must hold grid.size + " +
+                              std::to_string(kSamplePadding) + " values");
+      e.samples = samples.data();
+      keep_alive.push_back(samples);
+    } else {
+      e.constant = T(term[3].cast<double>());
+    }
+    entries[kind].push_back(e);
+  }
+  const SampledControlAffine<D, T> model(entries[0], entries[1], entries[2], u_lo, u_hi, d_lo, d_hi);
+  return solve_typed<SampledControlAffine<D, T>, T>(model, grid, l, horizons, config, progress);
+}
+
+template <int D>
+py::tuple solve_control_affine_dim(const Grid& grid, const py::array& l, const std::vector<double>& horizons,
+                                   const SolverConfig& config, const py::object& progress, const py::list& terms,
+                                   const std::vector<double>& u_lo, const std::vector<double>& u_hi,
+                                   const std::vector<double>& d_lo, const std::vector<double>& d_hi) {
+  if (py::isinstance<CArray<float>>(l))
+    return solve_control_affine_typed<D, float>(grid, l.cast<CArray<float>>(), horizons, config, progress, terms,
+                                                u_lo, u_hi, d_lo, d_hi);
+  if (py::isinstance<CArray<double>>(l))
+    return solve_control_affine_typed<D, double>(grid, l.cast<CArray<double>>(), horizons, config, progress, terms,
+                                                 u_lo, u_hi, d_lo, d_hi);
+  throw py::value_error("l: dtype must be float32 or float64");
+}
+
+void bind_solve_control_affine(py::module_& m) {
+  m.attr("control_affine_padding") = kSamplePadding;
+  m.attr("control_affine_max_states") = 5;
+  m.def(
+      "solve_control_affine",
+      [](const Grid& grid, const py::array& l, const std::vector<double>& horizons, const SolverConfig& config,
+         const py::object& progress, const py::list& terms, const std::vector<double>& u_lo,
+         const std::vector<double>& u_hi, const std::vector<double>& d_lo, const std::vector<double>& d_hi) {
+        check_values(l, grid, "l");
+        switch (grid.ndim()) {
+          case 1: return solve_control_affine_dim<1>(grid, l, horizons, config, progress, terms, u_lo, u_hi, d_lo, d_hi);
+          case 2: return solve_control_affine_dim<2>(grid, l, horizons, config, progress, terms, u_lo, u_hi, d_lo, d_hi);
+          case 3: return solve_control_affine_dim<3>(grid, l, horizons, config, progress, terms, u_lo, u_hi, d_lo, d_hi);
+          case 4: return solve_control_affine_dim<4>(grid, l, horizons, config, progress, terms, u_lo, u_hi, d_lo, d_hi);
+          case 5: return solve_control_affine_dim<5>(grid, l, horizons, config, progress, terms, u_lo, u_hi, d_lo, d_hi);
+          default: throw py::value_error("ControlAffine: the solver is built for 1 to 5 states");
+        }
+      },
+      py::arg("grid"), py::arg("l"), py::arg("horizons"), py::arg("config"), py::arg("progress"), py::arg("terms"),
+      py::arg("control_lo"), py::arg("control_hi"), py::arg("disturbance_lo"), py::arg("disturbance_hi"));
 }
 
 // Runs fn(row index) over the states in parallel (queries are independent).
@@ -159,6 +232,7 @@ void register_solver(py::module_& m) {
 #define HJSPAR_BIND_SOLVE(Model) bind_solve<Model>(m);
   HJSPAR_FOR_EACH_DYNAMICS(HJSPAR_BIND_SOLVE)
 #undef HJSPAR_BIND_SOLVE
+  bind_solve_control_affine(m);
 
   m.def(
       "interpolate",

@@ -2,6 +2,11 @@
 add_library(hjspar_solver STATIC
   src/grid.cpp
   src/solver.cpp
+  src/solver_control_affine_1d.cpp
+  src/solver_control_affine_2d.cpp
+  src/solver_control_affine_3d.cpp
+  src/solver_control_affine_4d.cpp
+  src/solver_control_affine_5d.cpp
   src/solver_double_integrator.cpp
   src/solver_dubins_car.cpp
   src/solver_kinematic_car.cpp)

@@ -51,11 +51,13 @@ def solve(
     horizon: float | Sequence[float] | None = None,
     progress: Progress | None = None,
 ) -> Value:
-    """Computes the safety value V(x) = max_u min_{t <= T} l(x(t)) on ``grid``.
+    """Computes the safety value V(x) = max_u min_d min_{t <= T} l(x(t)) on ``grid``.
 
     Args:
         settings: schemes and tolerances (:meth:`SolverSettings.with_accuracy` for presets).
-        dynamics: the model; its controls maximise the value.
+        dynamics: the model; its controls maximise the value, its disturbance (if any)
+            minimises it. A :class:`~hjspar.dynamics.ControlAffine` model is sampled on the grid
+            first (its samples count in the memory check).
         grid: the state grid; its axis count must match the model's state dimension.
         l: the signed distance to the failure set on the grid (positive where allowed).
         horizon: look-back time T in seconds; ``None`` runs until converged (max |dV|/dtau below
@@ -72,11 +74,7 @@ def solve(
         raise TypeError(f"solve: grid must be an hjspar.Grid, got {type(grid).__name__}")
     if not isinstance(dynamics, Dynamics):
         raise TypeError(f"solve: dynamics must be an hjspar dynamics model, got {type(dynamics).__name__}")
-    if grid.ndim != dynamics.state_dim:
-        raise ValueError(
-            f"solve: the grid has {grid.ndim} axes but {type(dynamics).__name__} has "
-            f"{dynamics.state_dim} states {dynamics.state_names}"
-        )
+    dynamics._check_grid(grid)
     l = np.asarray(l)
     if l.shape != grid.shape:
         raise ValueError(f"solve: l has shape {l.shape}, the grid has shape {grid.shape}")
@@ -94,10 +92,13 @@ def solve(
     dtype = settings.numpy_dtype
     needed = core.scratch_bytes(grid._core, dtype.itemsize, core.max_threads())
     needed += (len(horizons) + 1) * grid.size * dtype.itemsize
+    model_bytes = dynamics._solve_bytes(grid, dtype)  # a ControlAffine model's samples
+    needed += model_bytes
     available = available_memory_bytes()
     if needed > available:
+        samples = f" ({model_bytes / 2**30:.2f} GiB of it for the samples of f, G and H)" if model_bytes else ""
         raise ValueError(
-            f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells "
+            f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells{samples} "
             "but only "
             f"{available / 2**30:.2f} GiB is available; use a coarser grid or fewer horizons"
         )
@@ -105,7 +106,7 @@ def solve(
     if not np.all(np.isfinite(l_typed)):
         raise ValueError("solve: l has non-finite entries (NaN or inf); it must be finite on every node")
 
-    values, report = core.solve(dynamics.core, grid._core, l_typed, horizons, settings.to_config(), progress)
+    values, report = dynamics._solve(grid, l_typed, horizons, settings.to_config(), progress)
     info = SolveInfo.from_report(report)
     return Value(
         values=values if stacked else values[0],

@@ -86,6 +86,16 @@ class Value:
         u[outside] = np.nan
         return u
 
+    def worst_disturbance(self, states: np.ndarray) -> np.ndarray:
+        """The disturbance argmin_d <f(x, u, d), grad V(x)> that works against the safe control,
+        (N, disturbance_dim) in the model's order and units. NaN outside the grid."""
+        s = _states(states, self.grid.ndim)
+        grad = self.gradient(s)
+        outside = ~np.all(np.isfinite(grad), axis=1)
+        d = np.asarray(self.dynamics.worst_disturbance(s, np.nan_to_num(grad)), dtype=np.float64)
+        d[outside] = np.nan
+        return d
+
     def metadata(self) -> dict:
         return {
             "format": VALUE_FORMAT,

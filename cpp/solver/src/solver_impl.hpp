@@ -14,22 +14,33 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 #ifdef _OPENMP
 #include <omp.h>
 #endif
 
+#include "hjspar/control_affine.hpp"
 #include "hjspar/solver.hpp"
 #include "hjspar/time_integration.hpp"
 
 namespace hjspar::detail {
+
+// Models evaluated a whole line at a time (hjspar/control_affine.hpp) rather than node by node.
+template <class Dyn, class = void>
+struct IsLineWise : std::false_type {};
+template <class Dyn>
+struct IsLineWise<Dyn, std::enable_if_t<Dyn::kLineWise>> : std::true_type {};
+template <class Dyn>
+constexpr bool kIsLineWise = IsLineWise<Dyn>::value;
 
 // Line loops run over the line length rounded up to a whole number of SIMD lanes, so no node
 // falls into a scalar remainder loop (lines are short: 36 nodes for a heading axis). The extra
 // lanes compute garbage from the buffers' tail padding and are never written back.
 constexpr int64_t kLanes = 8;
 inline int64_t padded_length(int64_t n) { return (n + kLanes - 1) / kLanes * kLanes; }
+static_assert(kLanes <= kSamplePadding, "sampled models must pad their samples for the line loops");
 
 // Per-axis coordinate tables (and their cosine and sine) in the solver's precision.
 template <class T>
@@ -136,16 +147,33 @@ double max_cfl_rate(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab) {
   T inv_dx[D];
   for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
   double rate = 0.0;
+  if constexpr (kIsLineWise<Dyn>) {  // its bound does not depend on the costate: take zero
+    const int64_t n_pad = padded_length(n_last), stride = n_pad + kLanes;
+#pragma omp parallel reduction(max : rate)
+    {
+      std::vector<T> zero(D * stride, T(0)), alpha(D * stride), ham(n_pad), tmp(n_pad);
+#pragma omp for schedule(static)
+      for (int64_t line = 0; line < lines; ++line) {
+        dyn.line_terms(line * n_last, n_pad, zero.data(), zero.data(), stride, ham.data(), alpha.data(), tmp.data());
+        for (int64_t c = 0; c < n_last; ++c) {
+          double s = 0;
+          for (int k = 0; k < D; ++k) s += double(alpha[k * stride + c] * inv_dx[k]);
+          rate = std::max(rate, s);
+        }
+      }
+    }
+  } else {
 #pragma omp parallel for schedule(static) reduction(max : rate)
-  for (int64_t line = 0; line < lines; ++line) {
-    LineContext<T, D> ctx;
-    make_line<T, D>(g, tab, line, ctx);
-    for (int64_t c = 0; c < n_last; ++c) {
-      T alpha[D];
-      dyn.max_abs_partials(ctx.node(c), Unbounded<T, -1>{}, Unbounded<T, 1>{}, alpha);
-      double s = 0;
-      for (int k = 0; k < D; ++k) s += double(alpha[k] * inv_dx[k]);
-      rate = std::max(rate, s);
+    for (int64_t line = 0; line < lines; ++line) {
+      LineContext<T, D> ctx;
+      make_line<T, D>(g, tab, line, ctx);
+      for (int64_t c = 0; c < n_last; ++c) {
+        T alpha[D];
+        dyn.max_abs_partials(ctx.node(c), Unbounded<T, -1>{}, Unbounded<T, 1>{}, alpha);
+        double s = 0;
+        for (int k = 0; k < D; ++k) s += double(alpha[k] * inv_dx[k]);
+        rate = std::max(rate, s);
+      }
     }
   }
   return rate;
@@ -163,6 +191,8 @@ struct LineScratch {
   std::vector<T> plus_storage;     // D+ per axis
   std::vector<T> alpha;            // dissipation coefficients per axis
   std::vector<T> result;           // the stage's new values for the line
+  std::vector<T> hamiltonian;      // line-wise models: H at each node of the line
+  std::vector<T> model_scratch;    // line-wise models: their own scratch
   // carry[k]: for each of the last lines_along[k] lines (a ring indexed by line % lines_along[k]),
   // D- along outer axis k at the next node along k, from the interface the two lines share.
   std::vector<std::vector<T>> carry;
@@ -171,6 +201,7 @@ struct LineScratch {
   LineScratch(int64_t n, const int64_t* lines_along, bool carries)
       : stride(n + kLanes), padded(n + kLanes + 2 * W, T(0)), ghosts((2 * W + 1) * n),
         minus_storage(kLanes + D * stride), plus_storage(kLanes + D * stride), alpha(D * stride), result(n),
+        hamiltonian(n), model_scratch(n),
         carry(D > 1 ? D - 1 : 0) {
     for (int k = 0; k + 1 < D && carries; ++k) carry[k].assign(lines_along[k] * n, T(0));
   }
@@ -195,17 +226,26 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
   const T* __restrict plus = s.d_plus();
   T* __restrict alpha = s.alpha.data();
   T* __restrict result = s.result.data();
+  const T* __restrict line_ham = s.hamiltonian.data();
+  if constexpr (kIsLineWise<Dyn>)
+    dyn.line_terms(ctx.offset, n_pad, minus, plus, m, s.hamiltonian.data(), alpha, s.model_scratch.data());
 #pragma omp simd
   for (int64_t c = 0; c < n_pad; ++c) {
     const auto x = ctx.node(c);
-    if constexpr (Diss == Dissipation::kLocal) {
+    if constexpr (kIsLineWise<Dyn>) {
+      (void)x;  // line_terms above wrote alpha and the Hamiltonian
+    } else if constexpr (Diss == Dissipation::kLocal) {
       dyn.max_abs_partials(x, LocalBound<T, -1>{minus, plus, m, c}, LocalBound<T, 1>{minus, plus, m, c},
                            StridedWrite<T>{alpha, m, c});
     } else {
       dyn.max_abs_partials(x, Unbounded<T, -1>{}, Unbounded<T, 1>{}, StridedWrite<T>{alpha, m, c});
     }
     // H at the mean costate plus the dissipation sum_k alpha_k (D+ - D-) / 2.
-    T rate = dyn.hamiltonian(x, MeanCostate<T>{minus, plus, m, c});
+    T rate;
+    if constexpr (kIsLineWise<Dyn>)
+      rate = line_ham[c];
+    else
+      rate = dyn.hamiltonian(x, MeanCostate<T>{minus, plus, m, c});
     for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * (T(0.5) * (plus[k * m + c] - minus[k * m + c]));
     if constexpr (Avoid == AvoidMode::kMinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
@@ -484,6 +524,8 @@ SolveReport dispatch_avoid(const Dyn& dyn, const Grid& g, const T* l, const std:
 template <class Dyn, class T, class Scheme>
 SolveReport dispatch_dissipation(const Dyn& dyn, const Grid& g, const T* l, const std::vector<double>& hs,
                                  const SolverConfig& cfg, T* out, const ProgressCallback& pr) {
+  if constexpr (kIsLineWise<Dyn>)  // the same bound at every costate: local is global
+    return dispatch_avoid<Dyn, T, Scheme, Dissipation::kGlobal>(dyn, g, l, hs, cfg, out, pr);
   if (cfg.dissipation == Dissipation::kLocal)
     return dispatch_avoid<Dyn, T, Scheme, Dissipation::kLocal>(dyn, g, l, hs, cfg, out, pr);
   return dispatch_avoid<Dyn, T, Scheme, Dissipation::kGlobal>(dyn, g, l, hs, cfg, out, pr);
@@ -513,20 +555,21 @@ template <class Dynamics, class T>
 SolveReport solve(const Dynamics& dynamics, const Grid& grid, const T* l, const std::vector<double>& horizons,
                   const SolverConfig& config, T* out, const ProgressCallback& progress) {
   detail::validate(grid, Dynamics::kStateDim, horizons, config);
-  switch (config.upwind) {
-    case UpwindScheme::kFirstOrder:
-      return detail::dispatch_dissipation<Dynamics, T, FirstOrderScheme>(dynamics, grid, l, horizons, config, out,
-                                                                         progress);
-    case UpwindScheme::kENO2:
-      return detail::dispatch_dissipation<Dynamics, T, ENO2Scheme>(dynamics, grid, l, horizons, config, out, progress);
-    case UpwindScheme::kWENO3:
-      return detail::dispatch_dissipation<Dynamics, T, WENO3Scheme>(dynamics, grid, l, horizons, config, out,
-                                                                    progress);
-    case UpwindScheme::kWENO5:
-      return detail::dispatch_dissipation<Dynamics, T, WENO5Scheme>(dynamics, grid, l, horizons, config, out,
-                                                                    progress);
-  }
-  throw std::invalid_argument("solve: unknown upwind scheme");
+  return with_solver_model(dynamics, [&](const auto& model) {
+    using Model = std::decay_t<decltype(model)>;
+    switch (config.upwind) {
+      case UpwindScheme::kFirstOrder:
+        return detail::dispatch_dissipation<Model, T, FirstOrderScheme>(model, grid, l, horizons, config, out,
+                                                                        progress);
+      case UpwindScheme::kENO2:
+        return detail::dispatch_dissipation<Model, T, ENO2Scheme>(model, grid, l, horizons, config, out, progress);
+      case UpwindScheme::kWENO3:
+        return detail::dispatch_dissipation<Model, T, WENO3Scheme>(model, grid, l, horizons, config, out, progress);
+      case UpwindScheme::kWENO5:
+        return detail::dispatch_dissipation<Model, T, WENO5Scheme>(model, grid, l, horizons, config, out, progress);
+    }
+    throw std::invalid_argument("solve: unknown upwind scheme");
+  });
 }
 
 }  // namespace hjspar
@@ -538,3 +581,12 @@ SolveReport solve(const Dynamics& dynamics, const Grid& grid, const T* l, const 
   template hjspar::SolveReport hjspar::solve<hjspar::Model, double>(                                       \
       const hjspar::Model&, const hjspar::Grid&, const double*, const std::vector<double>&,                \
       const hjspar::SolverConfig&, double*, const hjspar::ProgressCallback&);
+
+// The sampled control-affine model of D states, in the precision of its samples.
+#define HJSPAR_INSTANTIATE_SOLVE_CONTROL_AFFINE(D)                                                         \
+  template hjspar::SolveReport hjspar::solve<hjspar::SampledControlAffine<D, float>, float>(               \
+      const hjspar::SampledControlAffine<D, float>&, const hjspar::Grid&, const float*,                    \
+      const std::vector<double>&, const hjspar::SolverConfig&, float*, const hjspar::ProgressCallback&);   \
+  template hjspar::SolveReport hjspar::solve<hjspar::SampledControlAffine<D, double>, double>(             \
+      const hjspar::SampledControlAffine<D, double>&, const hjspar::Grid&, const double*,                  \
+      const std::vector<double>&, const hjspar::SolverConfig&, double*, const hjspar::ProgressCallback&);

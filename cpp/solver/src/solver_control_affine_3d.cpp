@@ -1,0 +1,4 @@
+// Instantiates the solver for the sampled control-affine model of 3 states.
+#include "solver_impl.hpp"
+
+HJSPAR_INSTANTIATE_SOLVE_CONTROL_AFFINE(3)
