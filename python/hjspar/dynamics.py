@@ -56,7 +56,9 @@ class Dynamics:
     def disturbance_dim(self) -> int:
         return len(self.disturbance_names)
 
-    def f(self, states: np.ndarray, controls: np.ndarray, disturbances: np.ndarray | None = None) -> np.ndarray:
+    def f(
+        self, states: np.ndarray, controls: np.ndarray, disturbances: np.ndarray | None = None
+    ) -> np.ndarray:
         """Time derivative f(x, u, d) for states (N, state_dim), controls (N, control_dim) and
         disturbances (N, disturbance_dim); no disturbances means d = 0."""
         if disturbances is None:
@@ -317,8 +319,8 @@ class ControlAffine(Dynamics):
                 f"ControlAffine: {name} returned shape {out.shape} for states of shape {states.shape}, "
                 f"expected {expected}"
             )
-        bad = ~np.isfinite(out.reshape(n_states, -1)).all(axis=1)
-        if bad.any():
+        if not np.isfinite(out).all():
+            bad = ~np.isfinite(out.reshape(n_states, -1)).all(axis=1)
             raise ValueError(
                 f"ControlAffine: {name} is not finite (NaN or inf) at state {states[np.argmax(bad)].tolist()}"
             )
@@ -333,7 +335,9 @@ class ControlAffine(Dynamics):
         return f, G, self._call("H", states, (n, len(self.disturbance_lo)))
 
     # --- queries ----------------------------------------------------------------------------
-    def f(self, states: np.ndarray, controls: np.ndarray, disturbances: np.ndarray | None = None) -> np.ndarray:
+    def f(
+        self, states: np.ndarray, controls: np.ndarray, disturbances: np.ndarray | None = None
+    ) -> np.ndarray:
         s = self._states(states)
         f, G, H = self._terms(s)
         out = f + np.einsum("nij,nj->ni", G, np.atleast_2d(controls))
@@ -366,7 +370,9 @@ class ControlAffine(Dynamics):
     # --- the solve ----------------------------------------------------------------------------
     def _check_grid(self, grid: Any) -> None:
         if self._names is not None and grid.ndim != len(self._names):
-            raise ValueError(f"solve: the grid has {grid.ndim} axes but the ControlAffine model has {self._names}")
+            raise ValueError(
+                f"solve: the grid has {grid.ndim} axes but the ControlAffine model has {self._names}"
+            )
         if not 1 <= grid.ndim <= core.control_affine_max_states:
             raise ValueError(
                 f"solve: ControlAffine models may have 1 to {core.control_affine_max_states} states, "
@@ -399,7 +405,10 @@ class ControlAffine(Dynamics):
 
 
 def _check_box(name: str, bounds: Box) -> tuple[np.ndarray, np.ndarray]:
-    what = f"ControlAffine: {name}: expected (lo, hi), two equal-length sequences of finite numbers with lo <= hi"
+    what = (
+        f"ControlAffine: {name}: expected (lo, hi), two equal-length sequences of finite numbers "
+        "with lo <= hi"
+    )
     try:
         lo, hi = (np.asarray(b, dtype=np.float64) for b in bounds)
     except (TypeError, ValueError) as err:
@@ -438,17 +447,15 @@ def _sample(model: ControlAffine, grid: Any, dtype: np.dtype) -> list[tuple[int,
         f, G, H = model._terms(states)
         blocks = (f[:, :, None], G, H)
         for kind, block in enumerate(blocks):
-            typed = block.astype(dtype)
-            first = typed[0]
-            same = np.all(typed == first, axis=0)
-            for (row, col), value in np.ndenumerate(first):
+            for (row, col), value in np.ndenumerate(block[0].astype(dtype)):
                 key = (kind, row, col)
-                if key not in samples and same[row, col] and constant.setdefault(key, value) == value:
-                    continue
+                column = block[:, row, col]
                 if key not in samples:
+                    if constant.setdefault(key, value) == value and np.all(column == column[0]):
+                        continue  # still the same at every node so far
                     samples[key] = np.zeros(padded, dtype=dtype)
-                    samples[key][:offset] = constant.pop(key, value)
-                samples[key][offset : offset + len(states)] = typed[:, row, col]
+                    samples[key][:offset] = constant.pop(key)
+                samples[key][offset : offset + len(states)] = column
     terms = [(kind, row, col, float(value)) for (kind, row, col), value in constant.items() if value != 0]
     terms += [(kind, row, col, array) for (kind, row, col), array in samples.items()]
     return terms

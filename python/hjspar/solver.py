@@ -96,7 +96,9 @@ def solve(
     needed += model_bytes
     available = available_memory_bytes()
     if needed > available:
-        samples = f" ({model_bytes / 2**30:.2f} GiB of it for the samples of f, G and H)" if model_bytes else ""
+        samples = (
+            f" ({model_bytes / 2**30:.2f} GiB of it for the samples of f, G and H)" if model_bytes else ""
+        )
         raise ValueError(
             f"solve: needs about {needed / 2**30:.2f} GiB for a grid of {grid.size:,} cells{samples} "
             "but only "

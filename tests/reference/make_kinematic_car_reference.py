@@ -29,7 +29,9 @@ CASES: dict[str, tuple[str, str, str, tuple[float, float] | None, str]] = {
 
 
 def reference_grid() -> hjspar.Grid:
-    return hjspar.Grid([0.0, -8.0, 0.0, -math.pi], [20.0, 8.0, 20.0, math.pi], [6, 11, 9, 12], periodic_dims=(3,))
+    return hjspar.Grid(
+        [0.0, -8.0, 0.0, -math.pi], [20.0, 8.0, 20.0, math.pi], [6, 11, 9, 12], periodic_dims=(3,)
+    )
 
 
 def reference_l(grid: hjspar.Grid) -> np.ndarray:
@@ -40,9 +42,15 @@ def solve_case(name: str, **car_overrides: object) -> np.ndarray:
     accuracy, dissipation, avoid, speed_bounds, dtype = CASES[name]
     grid = reference_grid()
     car = hjspar.dynamics.KinematicCar(
-        wheelbase=3.0, accel_bounds=(-6.0, 3.0), steer_bounds=(-0.35, 0.35), speed_bounds=speed_bounds, **car_overrides
+        wheelbase=3.0,
+        accel_bounds=(-6.0, 3.0),
+        steer_bounds=(-0.35, 0.35),
+        speed_bounds=speed_bounds,
+        **car_overrides,
     )
-    settings = hjspar.SolverSettings.with_accuracy(accuracy, dissipation=dissipation, avoid=avoid, dtype=dtype)
+    settings = hjspar.SolverSettings.with_accuracy(
+        accuracy, dissipation=dissipation, avoid=avoid, dtype=dtype
+    )
     return hjspar.solve(settings, car, grid, reference_l(grid), horizon=1.0).values
 
 
