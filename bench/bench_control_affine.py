@@ -28,10 +28,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_vs_hj_reachability as vs  # noqa: E402  (the problems, l and constants)
 import hjspar  # noqa: E402
-from hjspar.dynamics import ControlAffine  # noqa: E402
 
 
-def dubins_control_affine() -> ControlAffine:
+def dubins_control_affine() -> hjspar.dynamics.Dynamics:
+    from hjspar.dynamics import ControlAffine  # not on builds before it (--builtin-only runs there)
+
     def f(x: np.ndarray) -> np.ndarray:
         theta = x[..., 2]
         return np.stack(
@@ -45,7 +46,9 @@ def dubins_control_affine() -> ControlAffine:
     return ControlAffine(f, G, control_bounds=([-w], [w]))
 
 
-def car_control_affine() -> ControlAffine:
+def car_control_affine() -> hjspar.dynamics.Dynamics:
+    from hjspar.dynamics import ControlAffine
+
     def f(x: np.ndarray) -> np.ndarray:
         v, psi = x[..., 2], x[..., 3]
         return np.stack([v * np.cos(psi), v * np.sin(psi), 0 * v, 0 * v], axis=-1)

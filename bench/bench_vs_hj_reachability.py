@@ -45,7 +45,7 @@ class Problem:
     """One avoid problem: a model on a grid, l, a look-back horizon and an accuracy preset."""
 
     name: str
-    model: str  # "dubins" | "car4d"
+    model: str  # "dubins" | "car4d" | "air3d"
     preset: str  # hj_reachability / hjspar accuracy preset
     lo: tuple[float, ...]
     hi: tuple[float, ...]
@@ -68,9 +68,10 @@ class Problem:
 
 
 def problems(quick: bool) -> list[Problem]:
-    """The four problems of the issue; ``quick`` shrinks the grids for a fast check."""
+    """The four problems of issue 2 and Air3D (issue 16); ``quick`` shrinks the grids."""
     dubins_shape = (41, 41, 41) if quick else (101, 101, 101)
     car_shape = (31, 21, 16, 18) if quick else (61, 41, 31, 36)
+    air3d_shape = (26, 20, 25) if quick else (51, 40, 50)
     out = []
     for preset in ("low", "very_high"):
         out.append(
@@ -100,6 +101,20 @@ def problems(quick: bool) -> list[Problem]:
                 0.02,
             )
         )
+    for preset in ("low", "very_high"):  # hj_reachability's own tutorial problem (its grid, T = 2.8 s)
+        out.append(
+            Problem(
+                f"air3d_{preset}",
+                "air3d",
+                preset,
+                (-6.0, -10.0, 0.0),
+                (20.0, 10.0, 2 * math.pi),
+                air3d_shape,
+                (2,),
+                2.8,
+                0.02,
+            )
+        )
     return out
 
 
@@ -115,6 +130,8 @@ def failure_margin(p: Problem) -> np.ndarray:
     mesh = np.meshgrid(*node_coordinates(p), indexing="ij")
     if p.model == "dubins":
         margin = np.hypot(mesh[0], mesh[1]) - 1.0  # outside the unit disk
+    elif p.model == "air3d":
+        margin = np.hypot(mesh[0], mesh[1]) - 5.0  # the pursuer farther than 5 m
     else:
         margin = ROAD_HALF_WIDTH - np.abs(mesh[1])  # on the road
     return margin.astype(np.float32)
@@ -153,6 +170,24 @@ def _cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def air3d_control_affine() -> Any:
+    """hj_reachability's Air3d (speeds 5, turn rates 1) as an hjspar ControlAffine model: the
+    evader's turn rate is the control, the pursuer's the disturbance."""
+    from hjspar.dynamics import ControlAffine
+
+    def f(s: np.ndarray) -> np.ndarray:
+        psi = s[..., 2]
+        return np.stack([-5.0 + 5.0 * np.cos(psi), 5.0 * np.sin(psi), 0 * psi], axis=-1)
+
+    def G(s: np.ndarray) -> np.ndarray:
+        return np.stack([s[..., 1], -s[..., 0], -np.ones(s.shape[:-1])], axis=-1)[..., None]
+
+    def H(s: np.ndarray) -> np.ndarray:
+        return np.array([[0.0], [0.0], [1.0]])
+
+    return ControlAffine(f, G, H, control_bounds=([-1.0], [1.0]), disturbance_bounds=([-1.0], [1.0]))
+
+
 def _solve_hjspar(p: Problem, margin: np.ndarray) -> dict[str, Any]:
     import hjspar
 
@@ -161,6 +196,8 @@ def _solve_hjspar(p: Problem, margin: np.ndarray) -> dict[str, Any]:
         dyn: hjspar.dynamics.Dynamics = hjspar.dynamics.DubinsCar(
             speed=DUBINS_SPEED, max_turn_rate=DUBINS_MAX_TURN_RATE
         )
+    elif p.model == "air3d":
+        dyn = air3d_control_affine()
     else:
         dyn = hjspar.dynamics.KinematicCar(
             wheelbase=CAR_WHEELBASE, accel_bounds=CAR_ACCEL_BOUNDS, steer_bounds=CAR_STEER_BOUNDS
@@ -202,6 +239,8 @@ def _solve_hj_reachability(p: Problem, margin: np.ndarray) -> dict[str, Any]:
     )
     if p.model == "dubins":
         dyn: hj.Dynamics = models.DubinsCar(DUBINS_SPEED, DUBINS_MAX_TURN_RATE)
+    elif p.model == "air3d":
+        dyn = models.Air3d()
     else:
         dyn = models.KinematicCar(CAR_WHEELBASE, CAR_ACCEL_BOUNDS, CAR_STEER_BOUNDS)
     settings = hj.SolverSettings.with_accuracy(
@@ -421,7 +460,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         "--only",
         action="append",
         metavar="NAME",
-        help="run only this problem (car4d_low, ..., or a model: dubins, car4d); repeatable",
+        help="run only this problem (car4d_low, ..., or a model: dubins, car4d, air3d); repeatable",
     )
     ap.add_argument(
         "--threads",

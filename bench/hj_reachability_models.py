@@ -1,10 +1,12 @@
 """The benchmark's models written for hj_reachability, the same as hjspar's built-in ones.
 
-hj_reachability's solver needs control-affine dynamics x' = f(x) + G(x) u + G_d(x) d. Both models
-maximise the value with their control and have no disturbance (a zero-width box with a zero
-Jacobian). Its Lax-Friedrichs bound |f| + |G| max|u| per state then equals hjspar's
-``dissipation="global"`` bound for these models, so the two solvers integrate the same scheme.
-Imported only by the hj_reachability worker: it needs jax.
+hj_reachability's solver needs control-affine dynamics x' = f(x) + G(x) u + G_d(x) d. The models
+maximise the value with their control; the Dubins car has no disturbance (a zero-width box with a
+zero Jacobian), the kinematic car optionally hjspar's (d_a, d_psi, w) box, and Air3D (the
+pursuit-evasion problem) is hj_reachability's own ``hj.systems.Air3d``. Its Lax-Friedrichs bound
+|f| + |G| max|u| + |G_d| max|d| per state then equals hjspar's ``dissipation="global"`` bound for
+these models, so the two solvers integrate the same scheme. Imported only by hj_reachability
+code: it needs jax.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ class KinematicCar(hj.ControlAndDisturbanceAffineDynamics):
 
     x' = v cos(psi), y' = v sin(psi), v' = a, psi' = v u2 / L with u2 = tan(delta) in
     [tan(delta_min), tan(delta_max)]: tan is monotonic, so this is hjspar's KinematicCar (without
-    speed bounds) exactly.
+    speed bounds) exactly. ``disturbance`` is hjspar's box of (d_a, d_psi, w) as (lo, hi), entering
+    v', psi' and (w, a lateral velocity) x' and y'.
     """
 
     def __init__(
@@ -51,13 +54,16 @@ class KinematicCar(hj.ControlAndDisturbanceAffineDynamics):
         wheelbase: float,
         accel_bounds: tuple[float, float],
         steer_bounds: tuple[float, float],
+        disturbance: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
     ) -> None:
         self.wheelbase = wheelbase
+        self.disturbed = disturbance is not None
         controls = hj.sets.Box(
             jnp.array([accel_bounds[0], math.tan(steer_bounds[0])]),
             jnp.array([accel_bounds[1], math.tan(steer_bounds[1])]),
         )
-        super().__init__("max", "min", controls, _no_disturbance())
+        box = hj.sets.Box(jnp.array(disturbance[0]), jnp.array(disturbance[1])) if disturbance else None
+        super().__init__("max", "min", controls, box or _no_disturbance())
 
     def open_loop_dynamics(self, state: jnp.ndarray, time: float) -> jnp.ndarray:
         _, _, v, psi = state
@@ -68,4 +74,12 @@ class KinematicCar(hj.ControlAndDisturbanceAffineDynamics):
         return jnp.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, v / self.wheelbase]])
 
     def disturbance_jacobian(self, state: jnp.ndarray, time: float) -> jnp.ndarray:
-        return jnp.zeros((4, 1))
+        if not self.disturbed:
+            return jnp.zeros((4, 1))
+        psi = state[3]
+        return jnp.array(
+            [[0.0, 0.0, -jnp.sin(psi)], [0.0, 0.0, jnp.cos(psi)], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+        )
+
+
+Air3d = hj.systems.Air3d  # evader (control, maximises) against pursuer (disturbance), speeds 5, rates 1
