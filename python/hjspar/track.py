@@ -1,7 +1,7 @@
 """Race tracks: a smooth closed centreline with left/right widths (the TUM racetrack-database
 CSV format), its boundary curves, projection onto it, and the exact signed distance to its edges.
 
-The geometry lives in C++ (``cpp/include/hjspar/track.hpp``); this is a NumPy facade over it.
+The geometry lives in C++ (``cpp/track/include/hjspar/track.hpp``); this is a NumPy facade over it.
 Queries take arrays of any leading shape: points ``(..., 2)``, arc lengths ``(...)``.
 """
 

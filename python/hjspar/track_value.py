@@ -7,7 +7,7 @@ solver settings included), the track's fingerprint, and each segment's core, fra
 It is written atomically and checked on load: a truncated or partial file is never read as a
 valid value.
 
-Lookup is in C++ (``cpp/include/hjspar/track_value.hpp``): for world states (x, y, v, psi) it
+Lookup is in C++ (``cpp/track/include/hjspar/track_value.hpp``): for world states (x, y, v, psi) it
 finds the segment whose core holds the state's projection onto the centreline and interpolates
 multilinearly in that segment's frame. States off every grid, or above the grids' top speed, are
 unsafe: their value is ``min(l(x, y), -1)`` (never NaN, never safe) and their control is

@@ -1,5 +1,5 @@
 """Car constants shared by the nominal HJ model and the simulator (defined once, in C++:
-``cpp/include/hjspar/vehicle.hpp``), and L2R's action scaling."""
+``cpp/track/include/hjspar/vehicle.hpp``), and L2R's action scaling."""
 
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ class ActionError(ValueError):
     pass
 class CarParams:
     """
-    Parameters of the dynamic car (cpp/include/hjspar/car_params.hpp)
+    Parameters of the dynamic car (cpp/sim/include/hjspar/car_params.hpp)
     """
     def __init__(self) -> None:
         ...
@@ -274,7 +274,7 @@ class Car:
         ...
 class SceneOptions:
     """
-    What the scenery looks like (cpp/include/hjspar/scene.hpp)
+    What the scenery looks like (cpp/sim/include/hjspar/scene.hpp)
     """
     def __init__(self) -> None:
         ...
@@ -360,7 +360,7 @@ class TrackScene:
         ...
 class CameraOptions:
     """
-    The front camera (cpp/include/hjspar/camera.hpp)
+    The front camera (cpp/sim/include/hjspar/camera.hpp)
     """
     def __init__(self) -> None:
         ...
@@ -483,7 +483,7 @@ class Termination:
         ...
 class RaceConfig:
     """
-    The L2R episode's constants (cpp/include/hjspar/race.hpp)
+    The L2R episode's constants (cpp/sim/include/hjspar/race.hpp)
     """
     car: CarParams
     dynamics: str

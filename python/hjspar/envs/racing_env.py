@@ -63,7 +63,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     - ``state``: ``Box(-1e6, 1e6, (30,), float32)``, L2R's vehicle state: steering, gear, track
       id, velocity (3), acceleration incl. gravity (3), angular velocity (3), yaw, pitch, roll,
       position (3), wheel speeds (4), wheel braking (4), wheel torques (4)
-      (``cpp/include/hjspar/car.hpp`` documents each entry);
+      (``cpp/sim/include/hjspar/car.hpp`` documents each entry);
     - ``segmentation`` (only with ``segmentation=True``): ``Box(0, 7, (H, W), uint8)``, the
       material of each pixel (0 asphalt, 1 edge line, 2/3 curb red/white, 4 grass, 5 wall,
       6 start line, 7 sky).
@@ -108,7 +108,7 @@ class RacingEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     - ``segmentation``: add the per-pixel material map to the observation.
     - ``render_mode``: ``"rgb_array"`` (a bird's-eye view around the car) or ``"camera"``.
     - ``car_params``: a ``hjspar._core.sim.CarParams`` for the dynamic car.
-    - Task constants (``None`` keeps the default of ``cpp/include/hjspar/race.hpp``): ``laps``,
+    - Task constants (``None`` keeps the default of ``cpp/sim/include/hjspar/race.hpp``): ``laps``,
       ``index_spacing``, ``centreline_bonus``, ``bonus_distance``, ``out_of_bounds_speed_gain``,
       ``out_of_bounds_penalty_min``, ``out_of_bounds_penalty_max``, ``out_of_bounds_corners``,
       ``stuck_steps``, ``progress_check_step``, ``min_progress_indices``,
