@@ -112,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")
-    chosen = vs.select(vs.problems(args.quick), args.only)
+    ours = [p for p in vs.problems(args.quick) if p.model in ("dubins", "car4d")]
+    chosen = vs.select(ours, args.only)
     print(f"hjspar from {Path(hjspar.__file__).parent}, {hjspar._native.core.max_threads()} thread(s)")
     for p in chosen:
         if args.builtin_only:
