@@ -20,6 +20,7 @@ from hjspar.pretrain.vae import VAEPretrainConfig, pretrain_vae
 from hjspar.training import ReplayBuffer, TrainConfig, Trainer, preset
 from hjspar.training.env_worker import EnvWorker
 from hjspar.training.plots import plot_run
+from hjspar.training.replay import FIELDS
 from hjspar.training.trainer import EVAL_COLUMNS, build_train_env
 
 STEPS, CHECKPOINT_AT = 600, 500
@@ -173,12 +174,14 @@ def test_config_validation() -> None:
 def test_replay_buffer_wraps_and_round_trips(tmp_path: Path) -> None:
     buffer = ReplayBuffer(capacity=5, obs_dim=3, action_dim=2, seed=1)
     for i in range(7):
-        buffer.add(np.full(3, i), np.full(2, i), float(i), np.full(3, i + 1), i == 6, 1.0, 0.5, i % 2 == 0)
+        row = (np.full(3, i), np.full(2, i), float(i), np.full(3, i + 1), i == 6, 1.0, 0.5, i % 2 == 0)
+        buffer.add(*row, cost=i % 3)
     assert len(buffer) == 5 and buffer.position == 2
     assert sorted(buffer.reward.tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0]
     buffer.set_reward(1, -3.0)
     loaded = ReplayBuffer.load(buffer.save(tmp_path / "replay.npz"))
-    for name in ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened", "failure"):
+    assert sorted(buffer.cost.tolist()) == [0.0, 0.0, 1.0, 2.0, 2.0]
+    for name in FIELDS:
         np.testing.assert_array_equal(getattr(loaded, name), getattr(buffer, name))
     assert (loaded.position, loaded.size) == (2, 5)
     batch = loaded.sample(4)

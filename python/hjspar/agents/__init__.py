@@ -4,7 +4,8 @@
   shield), the paper's Table 1 baselines;
 - ``classical``: the pure-pursuit baseline (the paper's MPC row);
 - ``sac``: soft actor-critic on frozen-VAE features (SAC, and SafeSAC inside the shield);
-- ``spar``: SPAR, the paper's Algorithm 1 (performance SAC + learned safety actor-critic).
+- ``spar``: SPAR, the paper's Algorithm 1 (performance SAC + learned safety actor-critic);
+- ``saclag``: SAC-Lagrangian, the CMDP baseline (SAC + a cost critic + a Lagrange multiplier).
 """
 
 from typing import Any
@@ -18,6 +19,8 @@ __all__ = [
     "EXPLORATION_LOW",
     "SAC",
     "SACConfig",
+    "SACLag",
+    "SACLagConfig",
     "SPAR",
     "SPARConfig",
     "Agent",
@@ -29,7 +32,14 @@ __all__ = [
 
 # The learning agents need torch: imported on first use, so that `import hjspar` (the solver,
 # the env, the shield) does not pay for it.
-_LEARNERS = {"SAC": "sac", "SACConfig": "sac", "SPAR": "spar", "SPARConfig": "spar"}
+_LEARNERS = {
+    "SAC": "sac",
+    "SACConfig": "sac",
+    "SACLag": "saclag",
+    "SACLagConfig": "saclag",
+    "SPAR": "spar",
+    "SPARConfig": "spar",
+}
 
 
 def __getattr__(name: str) -> Any:

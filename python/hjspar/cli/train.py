@@ -1,6 +1,6 @@
-"""``hjspar-train``: train SAC, SafeSAC or SPAR on a circuit.
+"""``hjspar-train``: train SAC, SafeSAC, SPAR or SAC-Lagrangian on a circuit.
 
-    hjspar-train --agent sac|safesac|spar [--track PATH] [--value OUT] [--vae vae.pt]
+    hjspar-train --agent sac|safesac|spar|saclag [--track PATH] [--value OUT] [--vae vae.pt]
                  [--critic critic.pt] [--steps N] [--seed S] -o RUNDIR [--resume]
 
 RUNDIR gets ``config.json``, ``eval.csv`` (one deterministic lap from the start line every
@@ -21,12 +21,12 @@ from typing import Any
 
 from hjspar._atomic import check_writable_dir
 from hjspar.cli._common import USAGE_ERRORS, report_error
-from hjspar.training.config import PRESETS, TrainConfig, preset
+from hjspar.training.config import AGENTS, PRESETS, TrainConfig, preset
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hjspar-train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--agent", choices=("sac", "safesac", "spar"), help="the agent (its paper preset)")
+    p.add_argument("--agent", choices=AGENTS, help="the agent (its paper preset)")
     p.add_argument("--preset", choices=sorted(PRESETS), help="a named preset instead of --agent's")
     p.add_argument("-o", "--output", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the run in RUNDIR from its checkpoint")
@@ -37,6 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="environment steps (default 250000)")
     p.add_argument("--seed", type=int)
     p.add_argument("--margin", type=float, help="safety margin eps (SafeSAC 4.2, SPAR 3.0)")
+    p.add_argument(
+        "--cost-limit", type=float, help="SAC-Lagrangian: the cost budget per 1,000 steps (default 25)"
+    )
     p.add_argument("--no-warm-start", action="store_true", help="SPAR: train the safety critic from scratch")
     p.add_argument(
         "--intervention-test",
@@ -112,6 +115,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             config.spar = dataclasses.replace(config.spar, margin=args.margin)
         else:
             config.margin = args.margin
+    if args.cost_limit is not None:
+        if config.agent != "saclag":
+            raise ValueError("--cost-limit: only SAC-Lagrangian (--agent saclag) has a cost limit")
+        config.saclag = dataclasses.replace(config.saclag, cost_limit=args.cost_limit)
     for key in ("intervention_test", "safety_actor", "gamma_schedule"):
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})

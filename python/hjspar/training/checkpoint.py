@@ -58,8 +58,9 @@ __all__ = [
 CHECKPOINT_FORMAT = "hjspar.train_checkpoint"
 # 2: critics as QEnsemble stacks; 3: flat Adam states; 4: Q_S in the twins' ensemble;
 # 5: no pickle (state.json + a weights-only learner file); 6: SPAR's own dueling Q_S and squashed
-# pi_S, the replay buffer's failure column, intervention events
-CHECKPOINT_VERSION = 6
+# pi_S, the replay buffer's failure column, intervention events; 7: the replay buffer's cost column
+# (SAC-Lagrangian's cost critic; a version 6 buffer has no cost to train it on)
+CHECKPOINT_VERSION = 7
 STATE_FILE = "state.json"
 LEGACY_STATE_FILE = "state.pt"  # versions 1-4: one pickled torch file
 INPUTS_FILE = "inputs.json"

@@ -1,7 +1,8 @@
 """Training configurations: one dataclass per run, with presets for the paper's agents.
 
 ``TrainConfig`` holds what every agent shares (env, budget, logging, checkpoints); its ``sac`` /
-``spar`` fields hold the learners' hyperparameters. ``preset(name)`` gives the paper's settings:
+``spar`` / ``saclag`` fields hold the learners' hyperparameters (SPAR's and SAC-Lagrangian's SAC
+settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 
 - ``sac``: SAC on the frozen-VAE features, no safety layer.
 - ``safesac``: SAC inside the static HJ shield (eps 4.2), SafeSAC's penalty once per intervention;
@@ -13,6 +14,8 @@
 - ``spar_critic_warm_start``: SPAR warm-starting the critic only, pi_S from scratch (the release's
   warm start; ``spar`` also starts pi_S from the pretrained file's safety actor, hjspar's addition).
 - ``spar_deterministic``: SPAR with Algorithm 1's deterministic pi_S and its target actor.
+- ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
+  env's per-step cost and a multiplier keeping it under 25 per 1,000 steps; no shield, no penalty.
 """
 
 from __future__ import annotations
@@ -23,10 +26,11 @@ from collections.abc import Mapping
 from typing import Any, Literal
 
 from hjspar.agents.sac import SACConfig
+from hjspar.agents.saclag import SACLagConfig
 from hjspar.agents.spar import SPARConfig
 
-AgentName = Literal["sac", "safesac", "spar"]
-AGENTS = ("sac", "safesac", "spar")
+AgentName = Literal["sac", "safesac", "spar", "saclag"]
+AGENTS = ("sac", "safesac", "spar", "saclag")
 
 __all__ = ["AGENTS", "PRESETS", "PenaltyConfig", "TrainConfig", "preset"]
 
@@ -55,7 +59,7 @@ class TrainConfig:
     """One training run.
 
     Attributes:
-        agent: ``"sac"``, ``"safesac"`` or ``"spar"``.
+        agent: ``"sac"``, ``"safesac"``, ``"spar"`` or ``"saclag"``.
         track: bundled track name or TUM CSV path.
         value: HJ value file: the shield of SafeSAC (required there); for SAC and SPAR only logged
             (the HJ value along the run; the learned critic's F1 against it).
@@ -120,12 +124,15 @@ class TrainConfig:
     overlap_env_step: bool = True
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
     spar: SPARConfig = dataclasses.field(default_factory=SPARConfig)
+    saclag: SACLagConfig = dataclasses.field(default_factory=SACLagConfig)
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
             self.sac = SACConfig(**self.sac)
         if isinstance(self.spar, Mapping):
             self.spar = SPARConfig(**self.spar)
+        if isinstance(self.saclag, Mapping):
+            self.saclag = SACLagConfig(**self.saclag)
         if isinstance(self.penalty, Mapping):
             self.penalty = PenaltyConfig(**self.penalty)
         if self.agent not in AGENTS:
@@ -189,6 +196,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(safety_actor="deterministic"),
     },
+    "saclag": {"agent": "saclag", "penalty": None},
 }
 
 

@@ -4,8 +4,9 @@ Each row is one transition ``(obs, action, reward, next_obs, done, l, l_next)``:
 ``obs`` / ``next_obs`` are the frozen-VAE observation vectors (33 floats), ``done`` is 1 when
 the transition *terminated* its episode (a truncation bootstraps), ``l`` is the signed distance to
 the track edge at ``obs`` (m, measured before the step; the safety Bellman target's l(x)),
-``l_next`` the same at ``next_obs``, ``intervened`` marks the safety controller's actions and
-``failure`` the transitions that ended their episode in a crash (a violation).
+``l_next`` the same at ``next_obs``, ``intervened`` marks the safety controller's actions,
+``failure`` the transitions that ended their episode in a crash (a violation) and ``cost`` is the
+env's per-step cost (``info["cost"]``: 1.0 with any footprint corner off track; SAC-Lagrangian's).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from hjspar._atomic import atomic_write
 
 __all__ = ["Batch", "ReplayBuffer"]
 
-FIELDS = ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened", "failure")
+FIELDS = ("obs", "action", "reward", "next_obs", "done", "l", "l_next", "intervened", "failure", "cost")
 
 
 class Batch(dict[str, torch.Tensor]):
@@ -56,9 +57,9 @@ class ReplayBuffer:
         self.obs, self.action, self.next_obs = (
             self._table[:, self._columns[n]] for n in ("obs", "action", "next_obs")
         )
-        self.reward, self.done, self.l, self.l_next, self.intervened, self.failure = (
+        self.reward, self.done, self.l, self.l_next, self.intervened, self.failure, self.cost = (
             self._table[:, self._columns[n]]
-            for n in ("reward", "done", "l", "l_next", "intervened", "failure")
+            for n in ("reward", "done", "l", "l_next", "intervened", "failure", "cost")
         )
         self.position = 0  # next row to write
         self.size = 0
@@ -78,13 +79,14 @@ class ReplayBuffer:
         l_next: float,
         intervened: bool = False,
         failure: bool = False,
+        cost: float = 0.0,
     ) -> int:
         """Stores one transition; returns its row (for :meth:`set_reward`)."""
         i = self.position
         self.obs[i], self.action[i], self.next_obs[i] = obs, action, next_obs
         self.reward[i], self.done[i] = reward, float(done)
         self.l[i], self.l_next[i] = l, l_next
-        self.intervened[i], self.failure[i] = float(intervened), float(failure)
+        self.intervened[i], self.failure[i], self.cost[i] = float(intervened), float(failure), cost
         self.position = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         return i

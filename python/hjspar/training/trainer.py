@@ -38,6 +38,7 @@ import torch
 from hjspar._atomic import atomic_write
 from hjspar.agents.base import EXPLORATION_HIGH, EXPLORATION_LOW, Decision, Learner
 from hjspar.agents.sac import SAC
+from hjspar.agents.saclag import SACLag
 from hjspar.agents.spar import SPAR
 from hjspar.envs.racing_env import RacingEnv
 from hjspar.experiments.evaluation import evaluation_lap
@@ -271,6 +272,8 @@ class Trainer:
 
     def _make_learner(self) -> Learner:
         cfg = self.config
+        if cfg.agent == "saclag":
+            return SACLag(dataclasses.replace(cfg.saclag, sac=cfg.sac), self.features, self.device)
         if cfg.agent != "spar":
             return SAC(cfg.sac, self.features, self.device)
         spar = SPAR(dataclasses.replace(cfg.spar, sac=cfg.sac), self.features, self.device, cfg.steps)
@@ -371,9 +374,8 @@ class Trainer:
         if intervened and not cfg.store_interventions:
             return
         failure = bool(terminated and info["violation"])
-        ep.previous_row = self.buffer.add(
-            ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened, failure
-        )
+        row = (ep.obs, applied, reward, next_vec, terminated, ep.l, float(info["lx"]), intervened, failure)
+        ep.previous_row = self.buffer.add(*row, cost=float(info["cost"]))
 
     def _record_critic_sample(self, learned_value: float, ep: Episode) -> None:
         """(learned V_S, HJ value, speed, l) at the state the action was chosen in, for the
