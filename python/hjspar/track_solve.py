@@ -4,31 +4,31 @@
 :class:`~hjspar.track_value.TrackValue`. Finished segments are kept in ``OUT.partial/`` (one
 atomically written ``.npz`` each, next to a ``plan.json``), so an interrupted solve continues
 with the segments still missing; the final file replaces ``OUT`` in one rename and the partial
-folder is removed. Segments run in this process (OpenMP over the grid), in worker processes, or
-as Ray tasks on a cluster.
+folder is removed. Segments run on the experiments' runner (``hjspar.experiments.runner``): in
+this process (OpenMP over the grid), in worker processes, or as Ray tasks on a cluster; after
+Ctrl-C no queued segment starts.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import json
 import math
-import multiprocessing
 import os
 import shutil
 import sys
 import time
 import zipfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TextIO
 
 import numpy as np
 
 from hjspar._atomic import atomic_write, check_writable_dir, check_writable_file
 from hjspar._native import core
 from hjspar._npy import npz_array
+from hjspar.experiments import runner
 from hjspar.segments import Segment, SolveParams, plan_segments, segment_l
 from hjspar.solver import available_memory_bytes, solve
 from hjspar.track import Track
@@ -307,79 +307,40 @@ def solve_track(
     threads = max(1, core.max_threads() // workers) if ray_address is None else 0
     report = _Progress(len(plan.segments), plan.estimated_seconds(core.max_threads()), stream)
 
-    results: dict[int, tuple[np.ndarray, dict]] = {}
-    todo = []
-    for seg in plan.segments:
-        kept = partial.load(seg)
-        if kept is None:
-            todo.append(seg)
-        else:
-            results[seg.index] = kept
-            report.finished(seg.index, kept[1], resumed=True)
-
-    def finished(index: int, values: np.ndarray, info: dict) -> None:
-        partial.store(index, values, info)
-        results[index] = (values, info)
-        report.finished(index, info)
-
+    segments = {str(seg.index): seg for seg in plan.segments}
     args = (np.ascontiguousarray(plan.track.points), plan.track.source, plan.params.to_dict())
-    if ray_address is not None:
-        _run_on_ray(ray_address, todo, args, finished)
-    elif workers == 1:
-        for seg in todo:
 
-            def step(tau: float, rate: float, index: int = seg.index) -> bool:
-                report.step(index, tau, rate)
-                return True
+    def save(job: runner.Job, output: tuple[np.ndarray, dict]) -> tuple[np.ndarray, dict]:
+        partial.store(segments[job.id].index, *output)
+        return output
 
-            values, info = _solve_segment(*args, seg.to_dict(), 0, step)
-            finished(seg.index, values, info)
-    else:
-        _run_in_processes(workers, threads, todo, args, finished)
+    def in_process(job: runner.Job) -> tuple[np.ndarray, dict]:
+        """All of this process's threads on the segment, with a live status line."""
+        index = segments[job.id].index
 
+        def step(tau: float, rate: float) -> bool:
+            report.step(index, tau, rate)
+            return True
+
+        return _solve_segment(*args, segments[job.id].to_dict(), 0, step)
+
+    results = runner.run_jobs(
+        _solve_segment,
+        [runner.Job(key, (*args, seg.to_dict(), threads)) for key, seg in segments.items()],
+        load=lambda job: partial.load(segments[job.id]),
+        save=save,
+        on_done=lambda job, result, reused: report.finished(segments[job.id].index, result[1], reused),
+        workers=workers,
+        ray_address=ray_address,
+        in_process=in_process,
+    )
     value = TrackValue(
         plan.track,
         plan.params,
         plan.segments,
-        [results[s.index][0] for s in plan.segments],
-        [results[s.index][1] for s in plan.segments],
+        [results[str(s.index)][0] for s in plan.segments],
+        [results[str(s.index)][1] for s in plan.segments],
     )
     value.save(out)
     partial.remove()
     return value
-
-
-def _run_in_processes(
-    workers: int,
-    threads: int,
-    todo: Iterable[Segment],
-    args: tuple,
-    finished: Callable[[int, np.ndarray, dict], None],
-) -> None:
-    # spawn, not fork: libgomp's thread pool does not survive a fork.
-    context = multiprocessing.get_context("spawn")
-    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = {pool.submit(_solve_segment, *args, seg.to_dict(), threads): seg.index for seg in todo}
-        for future in concurrent.futures.as_completed(futures):
-            values, info = future.result()
-            finished(futures[future], values, info)
-
-
-def _run_on_ray(
-    address: str,
-    todo: list[Segment],
-    args: tuple,
-    finished: Callable[[int, np.ndarray, dict], None],
-) -> None:
-    try:
-        import ray
-    except ImportError as err:
-        raise RuntimeError("--ray-address needs Ray: pip install 'hjspar[ray]'") from err
-    ray.init(address=address, ignore_reinit_error=True)
-    task: Any = ray.remote(_solve_segment)
-    pending = {task.remote(*args, seg.to_dict(), 0): seg.index for seg in todo}
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        for ref in ready:
-            values, info = ray.get(ref)
-            finished(pending.pop(ref), values, info)

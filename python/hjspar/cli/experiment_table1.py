@@ -11,7 +11,8 @@ from typing import Any
 from hjspar._atomic import atomic_write, check_writable_dir
 from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.provenance import git_commit, provenance
-from hjspar.experiments.table1 import AGENTS, DEFAULT_AGENTS, Job, RunInterrupted, Table1Config, run_table1
+from hjspar.experiments.runner import Interrupted
+from hjspar.experiments.table1 import AGENTS, DEFAULT_AGENTS, Job, Table1Config, run_table1
 from hjspar.track_value import check_track_value_file
 
 
@@ -93,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         )
     except USAGE_ERRORS as err:
         return report_error("hjspar-experiment table1", err)
-    except (KeyboardInterrupt, RunInterrupted):
+    except (KeyboardInterrupt, Interrupted):
         print("\nhjspar-experiment table1: interrupted; rerun the same command to resume", file=sys.stderr)
         return 130
     # the training command's provenance stays; a report of finished runs gets its own

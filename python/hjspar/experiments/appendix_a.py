@@ -11,18 +11,15 @@ varies the target-network rate tau and vanilla versus clipped double-Q (Figs. 5 
 
 Read top to bottom: the configuration, the two systems, the ground truth and the evaluation
 sets, the network and the Bellman target, one training run, and the study (every run, resumable,
-in a process pool). Nothing here imports matplotlib; figures and tables are in
+in a process pool: ``runner``). Nothing here imports matplotlib; figures and tables are in
 ``appendix_a_report``.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import copy
 import dataclasses
-import json
 import math
-import multiprocessing
 import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
@@ -33,7 +30,7 @@ import torch
 from torch import nn
 
 import hjspar
-from hjspar._atomic import atomic_write
+from hjspar.experiments import runner
 from hjspar.settings import Accuracy
 
 SystemName = Literal["double_integrator", "dubins"]
@@ -663,29 +660,25 @@ def run_path(runs_dir: Path, cfg: RunConfig) -> Path:
 
 
 def load_finished_run(runs_dir: Path, cfg: RunConfig) -> RunResult | None:
-    """A stored run with exactly this config, or None (absent, unreadable or stale)."""
-    path = run_path(runs_dir, cfg)
+    """A stored run with exactly this config, or None (absent, unreadable or stale: then it is
+    run again and its file replaced)."""
+    stored = runner.read_marker(run_path(runs_dir, cfg))
     try:
-        result = RunResult.from_dict(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError):
+        result = RunResult.from_dict(stored)
+    except (ValueError, KeyError, TypeError, AttributeError):
         return None
     return result if result.config == cfg else None
 
 
 def save_run(runs_dir: Path, result: RunResult) -> Path:
     path = run_path(runs_dir, result.config)
-    with atomic_write(path, "w") as f:
-        json.dump(result.to_dict(), f, indent=1)
+    runner.write_marker(path, result.to_dict())
     return path
 
 
 def _init_worker() -> None:
     # Tiny networks: one thread per process beats contention between the pool's processes.
     torch.set_num_threads(1)
-
-
-def _train_in_worker(cfg: RunConfig, evaluation: tuple[EvaluationSet, EvaluationSet]) -> RunResult:
-    return train(cfg, evaluation)
 
 
 def run_study(
@@ -696,42 +689,27 @@ def run_study(
     on_done: Callable[[RunResult, bool], None] | None = None,
 ) -> list[RunResult]:
     """Runs every config not yet stored under ``runs_dir`` (one JSON per run, written as soon as
-    the run ends, so an interrupted study resumes where it stopped) and returns all results in
-    the order of ``configs``. ``on_done(result, reused)`` reports progress."""
-    if workers < 1:
-        raise ValueError(f"run_study: workers must be at least 1, got {workers}")
-    results: dict[str, RunResult] = {}
-    todo: list[RunConfig] = []
-    for cfg in configs:
-        finished = load_finished_run(runs_dir, cfg)
-        if finished is None:
-            todo.append(cfg)
-        else:
-            results[cfg.run_id] = finished
-            if on_done:
-                on_done(finished, True)
+    the run ends, so an interrupted study resumes where it stopped) on the experiments' runner,
+    and returns all results in the order of ``configs``. ``on_done(result, reused)`` reports
+    progress."""
+    by_id = {cfg.run_id: cfg for cfg in configs}
 
-    def finish(result: RunResult) -> None:
+    def save(job: runner.Job, result: RunResult) -> RunResult:
         save_run(runs_dir, result)
-        results[result.config.run_id] = result
-        if on_done:
-            on_done(result, False)
+        return result
 
-    if workers == 1 or len(todo) <= 1:
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)  # as in the workers: tiny networks, one thread is fastest
-        try:
-            for cfg in todo:
-                finish(train(cfg, evaluation[cfg.system]))
-        finally:
-            torch.set_num_threads(threads)
-    else:
-        # spawn, not fork: the parent has run OpenMP (the solver) and torch, neither survives fork.
-        context = multiprocessing.get_context("spawn")
-        with concurrent.futures.ProcessPoolExecutor(
-            max_workers=min(workers, len(todo)), mp_context=context, initializer=_init_worker
-        ) as pool:
-            futures = [pool.submit(_train_in_worker, cfg, evaluation[cfg.system]) for cfg in todo]
-            for future in concurrent.futures.as_completed(futures):
-                finish(future.result())
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # in this process too: tiny networks, one thread is fastest
+    try:
+        results = runner.run_jobs(
+            train,
+            [runner.Job(cfg.run_id, (cfg, evaluation[cfg.system])) for cfg in configs],
+            load=lambda job: load_finished_run(runs_dir, by_id[job.id]),
+            save=save,
+            on_done=None if on_done is None else lambda job, result, reused: on_done(result, reused),
+            workers=workers,
+            initializer=_init_worker,
+        )
+    finally:
+        torch.set_num_threads(threads)
     return [results[cfg.run_id] for cfg in configs]

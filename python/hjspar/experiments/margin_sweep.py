@@ -11,12 +11,10 @@ anti-aliasing): the driving is the same and the sweep runs several times faster.
 
 from __future__ import annotations
 
-import concurrent.futures
 import csv
 import dataclasses
-import json
+import functools
 import math
-import multiprocessing
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -26,6 +24,7 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar.agents.random import RandomAgent
+from hjspar.experiments import runner
 from hjspar.experiments.evaluation import blind_env, evaluation_lap
 from hjspar.track_value import TrackValue, load_track_value
 from hjspar.wrappers.shield import SafetyShield
@@ -134,18 +133,18 @@ def run_episode(config: SweepConfig, value: TrackValue, run: SweepRun) -> dict[s
     }
 
 
-_worker_value: TrackValue | None = None
+@functools.lru_cache(maxsize=1)
+def _cached_value(path: str) -> TrackValue:
+    """The value file, read once per process (the in-process path and every pool worker)."""
+    return load_track_value(path)
 
 
-def _worker_init(value_path: str) -> None:
-    global _worker_value
+def _worker_init() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _worker_value = load_track_value(value_path)
 
 
-def _worker_run(config: SweepConfig, run: SweepRun) -> dict[str, Any]:
-    assert _worker_value is not None
-    return run_episode(config, _worker_value, run)
+def _run_cached(config: SweepConfig, run: SweepRun) -> dict[str, Any]:
+    return run_episode(config, _cached_value(config.value), run)
 
 
 def run_sweep(
@@ -155,41 +154,34 @@ def run_sweep(
     workers: int = 1,
     progress: Callable[[SweepRun, dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Runs every (margin, seed) not yet stored under ``out/runs`` and writes ``out/sweep.csv``.
+    """Runs every (margin, seed) not yet stored under ``out/runs`` (the experiments' runner) and
+    writes ``out/sweep.csv``. A directory holds one sweep: runs of other settings are refused.
 
     Returns the rows in (margin, seed) order.
     """
     out = Path(out)
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
-    todo = [SweepRun(m, s) for m in config.margins for s in range(config.seeds)]
-    rows: dict[str, dict[str, Any]] = {}
-    for run in todo:
-        stored = runs_dir / f"{run.key}.json"
-        if stored.is_file():
-            rows[run.key] = _load_run(stored, config)
-    pending = [r for r in todo if r.key not in rows]
+    todo = {run.key: run for run in (SweepRun(m, s) for m in config.margins for s in range(config.seeds))}
 
-    def finish(run: SweepRun, row: dict[str, Any]) -> None:
-        with atomic_write(runs_dir / f"{run.key}.json", "w") as f:
-            json.dump({"config": _config_dict(config), "row": row}, f, indent=1)
-        rows[run.key] = row
-        if progress is not None:
-            progress(run, row)
+    def save(job: runner.Job, row: dict[str, Any]) -> dict[str, Any]:
+        runner.write_marker(runs_dir / f"{job.id}.json", {"config": _config_dict(config), "row": row})
+        return row
 
-    if pending and workers <= 1:
-        value = load_track_value(config.value)
-        for run in pending:
-            finish(run, run_episode(config, value, run))
-    elif pending:
-        context = multiprocessing.get_context("spawn")  # no forked OpenMP runtimes
-        with concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=context, initializer=_worker_init, initargs=(config.value,)
-        ) as pool:
-            futures = {pool.submit(_worker_run, config, run): run for run in pending}
-            for future in concurrent.futures.as_completed(futures):
-                finish(futures[future], future.result())
-    ordered = [rows[r.key] for r in todo]
+    def done(job: runner.Job, row: dict[str, Any], reused: bool) -> None:
+        if progress is not None and not reused:
+            progress(todo[job.id], row)
+
+    rows = runner.run_jobs(
+        _run_cached,
+        [runner.Job(key, (config, run)) for key, run in todo.items()],
+        load=lambda job: _load_run(runs_dir / f"{job.id}.json", config),
+        save=save,
+        on_done=done,
+        workers=workers,
+        initializer=_worker_init,
+    )
+    ordered = [rows[key] for key in todo]
     write_csv(ordered, out / "sweep.csv")
     return ordered
 
@@ -201,11 +193,17 @@ def _config_dict(config: SweepConfig) -> dict[str, Any]:
     return d
 
 
-def _load_run(path: Path, config: SweepConfig) -> dict[str, Any]:
-    stored = json.loads(path.read_text())
-    if stored.get("config") != _config_dict(config):
+def _load_run(path: Path, config: SweepConfig) -> dict[str, Any] | None:
+    """A stored run's row, None where there is none; refuses a run of other settings."""
+    stored = runner.read_marker(path)
+    if stored is None:
+        return None
+    changed = runner.changed_settings(
+        stored.get("config", {}), _config_dict(config), runner.dataclass_defaults(SweepConfig)
+    )
+    if changed:
         raise ValueError(
-            f"{path}: was run with {stored.get('config')}, not {_config_dict(config)}; "
+            f"{path}: was run with other settings ({', '.join(changed)}) than {_config_dict(config)}; "
             "use another output directory"
         )
     return stored["row"]

@@ -8,8 +8,10 @@ Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
 - the agents without learning (Random, SafeRandom, the classical driver) run
   ``BASELINE_EVALUATIONS`` evaluation laps per seed (start line, one lap).
 
-A finished run writes ``result.json`` and is never rerun (a report recomputes its entry from the
-run's per-lap files, with the metrics' current definitions). A table entry is, per seed, the
+The runs go through the experiments' runner (``runner``: resume, a process pool or Ray, one
+Ctrl-C policy). A finished run writes ``result.json`` and is never rerun (a report recomputes its
+entry from the run's per-lap files, with the metrics' current definitions); the tables and
+figures are ``table1_report``'s. A table entry is, per seed, the
 mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
 evaluation laps), then mean and std over seeds. Interventions/km (per intervened step and per
 intervention event, a maximal run of intervened steps) and violations/km are over the training
@@ -19,14 +21,11 @@ kilometre of path driven; runs recorded before events were counted have no event
 
 from __future__ import annotations
 
-import concurrent.futures
 import csv
 import dataclasses
 import json
 import math
-import multiprocessing
 import os
-import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from hjspar._atomic import atomic_write
+from hjspar.experiments import runner
+from hjspar.experiments.runner import Interrupted
 from hjspar.metrics import ECP_MAX, interventions_per_km, violations_per_km
 
 __all__ = [
@@ -43,10 +44,8 @@ __all__ = [
     "METRICS",
     "Job",
     "Table1Config",
-    "plot_figures",
     "run_job",
     "run_table1",
-    "summarise",
 ]
 
 # agent key -> (label in the tables, training preset or None for an agent without learning)
@@ -130,13 +129,8 @@ class Table1Config:
         return dataclasses.asdict(self)
 
 
-class RunInterrupted(RuntimeError):
-    """A training run stopped before its last step (Ctrl-C); its checkpoint resumes it."""
-
-
-# Set in a process once Ctrl-C reached one of its runs: the runs a process pool has already
-# queued on that worker then refuse to start instead of training to the end.
-_interrupted = False
+# A training run stopped before its last step (Ctrl-C); its checkpoint resumes it.
+RunInterrupted = Interrupted
 
 
 @dataclasses.dataclass(frozen=True)
@@ -148,35 +142,31 @@ class Job:
         return out / "runs" / self.agent / f"seed{self.seed}"
 
 
+def _marker(job: Job, out: Path) -> Path:
+    """A finished run's ``result.json``: it is never rerun."""
+    return job.directory(out) / "result.json"
+
+
+def is_finished(job: Job, out: Path) -> bool:
+    return _marker(job, out).is_file()
+
+
 # --- one run ------------------------------------------------------------------------------------
 
 
 def run_job(config: dict[str, Any], agent: str, seed: int, out: str) -> dict[str, Any]:
-    """Runs (or resumes) one (agent, seed) into its directory; returns its ``result.json``.
+    """Runs (or resumes) one (agent, seed) into its directory; returns its result (the runner
+    writes it as ``result.json``). Raises :class:`Interrupted` where training stopped early.
 
     Takes plain data so that worker processes and Ray tasks can call it.
     """
-    global _interrupted
     cfg = Table1Config(**config)
     job = Job(agent, seed)
     rundir = job.directory(Path(out))
-    done = rundir / "result.json"
-    if done.is_file():
-        return json.loads(done.read_text())
-    if _interrupted:
-        raise RunInterrupted(f"{rundir}: not started, the experiment was interrupted")
     rundir.mkdir(parents=True, exist_ok=True)
-    try:
-        if AGENTS[agent][1] is None:
-            result = _run_baseline(cfg, job, rundir)
-        else:
-            result = _run_learner(cfg, job, rundir)
-    except (KeyboardInterrupt, RunInterrupted):
-        _interrupted = True
-        raise
-    with atomic_write(done, "w") as f:
-        json.dump(result, f, indent=1)
-    return result
+    if AGENTS[agent][1] is None:
+        return _run_baseline(cfg, job, rundir)
+    return _run_learner(cfg, job, rundir)
 
 
 def _train_config(cfg: Table1Config, job: Job) -> Any:
@@ -213,20 +203,20 @@ def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
     finally:
         trainer.close()
     if status != "done":
-        raise RunInterrupted(f"{rundir}: training {status} at a checkpoint; rerun to resume")
+        raise Interrupted(f"{rundir}: training {status} at a checkpoint; rerun to resume")
     return _learner_result(job, rundir)
 
 
 def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
     """A learner's entry from its run's eval.csv and episodes.csv."""
-    evaluations = _read_csv(rundir / "eval.csv")
-    episodes = _read_csv(rundir / "episodes.csv")
+    evaluations = read_csv(rundir / "eval.csv")
+    episodes = read_csv(rundir / "episodes.csv")
     return {
         "agent": job.agent,
         "seed": job.seed,
         "evaluations": len(evaluations),
         **_last_evaluations(evaluations),
-        **_per_km(episodes),
+        **per_km(episodes),
     }
 
 
@@ -259,54 +249,55 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
         "agent": job.agent,
         "seed": job.seed,
         "evaluations": len(rows),
-        **{m: float(np.mean([_metric(r, m) for r in rows])) for m in LAP_METRICS},
-        **_per_km(rows),
+        **{m: float(np.mean([lap_metric(r, m) for r in rows])) for m in LAP_METRICS},
+        **per_km(rows),
     }
 
 
-def _recomputed_result(job: Job, rundir: Path) -> dict[str, Any]:
+def finished_result(job: Job, out: Path) -> dict[str, Any]:
     """A finished run's entry from its per-lap files, so that a report applies the metrics'
     current definitions (ECP capped at 100) to runs recorded before them; ``result.json`` where
     those files are gone."""
+    rundir = job.directory(out)
     if AGENTS[job.agent][1] is not None and (rundir / "eval.csv").is_file():
         return _learner_result(job, rundir)
     if AGENTS[job.agent][1] is None and (rundir / "eval.json").is_file():
         return _baseline_result(job, json.loads((rundir / "eval.json").read_text()))
-    return json.loads((rundir / "result.json").read_text())
+    return json.loads(_marker(job, out).read_text())
 
 
-def _read_csv(path: Path) -> list[dict[str, Any]]:
+def read_csv(path: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         return []
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
 
 
-def _number(value: Any) -> float:
+def as_number(value: Any) -> float:
     try:
         return float(value)
     except (TypeError, ValueError):
         return math.nan
 
 
-def _metric(row: dict[str, Any], metric: str) -> float:
+def lap_metric(row: dict[str, Any], metric: str) -> float:
     """A recorded metric as a number; ECP capped at 100 (runs before the cap recorded 100.008)."""
-    value = _number(row[metric])
+    value = as_number(row[metric])
     return min(value, ECP_MAX) if metric == "ECP" and not math.isnan(value) else value
 
 
 def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     last = rows[-LAST_EVALUATIONS:]
-    return {m: float(np.nanmean([_metric(r, m) for r in last])) if last else math.nan for m in LAP_METRICS}
+    return {m: float(np.nanmean([lap_metric(r, m) for r in last])) if last else math.nan for m in LAP_METRICS}
 
 
-def _per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+def per_km(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
     """The safety rates summed over episodes (``hjspar.metrics``' definitions), and the share of
     episodes that ended stuck or not progressing (a learner that stalls, not one that crashes)."""
-    distance = sum(_number(r["distance_m"]) for r in rows)
-    interventions = sum(_number(r["interventions"]) for r in rows)
-    events = [_number(r.get("intervention_events")) for r in rows]  # nan in runs recorded before events
-    violations = sum(_number(r["violation"]) for r in rows)
+    distance = sum(as_number(r["distance_m"]) for r in rows)
+    interventions = sum(as_number(r["interventions"]) for r in rows)
+    events = [as_number(r.get("intervention_events")) for r in rows]  # nan in runs recorded before events
+    violations = sum(as_number(r["violation"]) for r in rows)
     stuck = sum(r.get("termination") in ("stuck", "not_progressing") for r in rows)
     return {
         "stuck_share": stuck / len(rows) if rows else math.nan,
@@ -331,261 +322,52 @@ def run_table1(
     progress: Callable[[Job, dict[str, Any]], None] | None = None,
     report_only: bool = False,
 ) -> list[dict[str, Any]]:
-    """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``.
+    """Runs every unfinished (agent, seed), then writes the tables and figures into ``out``
+    (``table1_report``).
 
     ``report_only``: run nothing; the tables and figures of the runs finished so far (the tables'
     ``seeds`` column says how many each agent has)."""
-    global _interrupted
-    _interrupted = False  # a new experiment in this process (the in-process path)
+    from hjspar.experiments import table1_report as report
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    _check_same_config(config, out)
+    # a directory holds one experiment; more seeds or agents may be added to it
+    settings = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
+    runner.check_same_settings(out / "experiment.json", settings, runner.dataclass_defaults(Table1Config))
     jobs = [Job(a, s) for a in config.agents for s in range(config.seeds)]
-    args = (config.to_dict(), str(out))
-    results: dict[Job, dict[str, Any]] = {}
-
-    def finished(job: Job, result: dict[str, Any]) -> None:
-        results[job] = result
-        if progress is not None:
-            progress(job, result)
-
     if report_only:
-        for job in jobs:
-            if (job.directory(out) / "result.json").is_file():
-                results[job] = _recomputed_result(job, job.directory(out))
-        jobs = [j for j in jobs if j in results]
-    elif ray_address is not None:
-        _run_on_ray(ray_address, jobs, args, finished)
-    elif workers <= 1:
-        for job in jobs:
-            finished(job, run_job(args[0], job.agent, job.seed, args[1]))
+        jobs = [job for job in jobs if is_finished(job, out)]
+        results = {job: finished_result(job, out) for job in jobs}
     else:
-        context = multiprocessing.get_context("spawn")  # no forked OpenMP or torch thread pools
-        with concurrent.futures.ProcessPoolExecutor(workers, mp_context=context) as pool:
-            futures = {pool.submit(run_job, args[0], j.agent, j.seed, args[1]): j for j in jobs}
-            try:
-                for future in concurrent.futures.as_completed(futures):
-                    finished(futures[future], future.result())
-            except BaseException:
-                # Ctrl-C (the running runs checkpoint on their own SIGINT) or a failed run: the
-                # pool must not start the queued runs while it winds down
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
-    ordered = [results[j] for j in jobs]
-    rows = summarise(config, ordered)
-    _write_tables(rows, out)
-    plot_figures(config, out)
+        results = _run_jobs(config, out, jobs, workers, ray_address, progress)
+    rows = report.summarise(config, [results[j] for j in jobs])
+    report.write_tables(rows, out)
+    report.plot_figures(config, out)
     return rows
 
 
-def _check_same_config(config: Table1Config, out: Path) -> None:
-    """A directory holds one experiment: runs are only reused under the same settings (more
-    seeds or agents may be added)."""
-    path = out / "experiment.json"
-    comparable = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
-    if path.is_file():
-        # a setting added to Table1Config after the directory was made reads as its default
-        defaults = {f.name: f.default for f in dataclasses.fields(Table1Config)}
-        stored = {k: defaults[k] for k in comparable if defaults[k] is not dataclasses.MISSING}
-        stored |= json.loads(path.read_text())
-        if stored != comparable:
-            changed = sorted(k for k in comparable if stored.get(k) != comparable[k])
-            raise ValueError(f"{out}: holds an experiment with other settings ({', '.join(changed)})")
-    else:
-        with atomic_write(path, "w") as f:
-            json.dump(comparable, f, indent=1)
+def _run_jobs(
+    config: Table1Config,
+    out: Path,
+    jobs: Sequence[Job],
+    workers: int,
+    ray_address: str | None,
+    progress: Callable[[Job, dict[str, Any]], None] | None,
+) -> dict[Job, dict[str, Any]]:
+    """The unfinished runs on the experiments' runner; a finished run's ``result.json`` as stored."""
+    by_id = {f"{job.agent}/seed{job.seed}": job for job in jobs}
 
+    def save(job: runner.Job, result: dict[str, Any]) -> dict[str, Any]:
+        runner.write_marker(_marker(by_id[job.id], out), result)
+        return result
 
-def _run_on_ray(
-    address: str, jobs: list[Job], args: tuple, finished: Callable[[Job, dict[str, Any]], None]
-) -> None:
-    """One Ray task per run; ``out`` must be on storage every node sees."""
-    try:
-        import ray
-    except ImportError as err:
-        raise RuntimeError("--ray-address needs Ray: pip install 'hjspar[ray]'") from err
-    ray.init(address=address, ignore_reinit_error=True)
-    task: Any = ray.remote(num_cpus=1)(run_job)
-    pending = {task.remote(args[0], j.agent, j.seed, args[1]): j for j in jobs}
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        for ref in ready:
-            finished(pending.pop(ref), ray.get(ref))
-
-
-def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per agent: ``agent`` (its label), ``seeds``, then ``<metric>_mean`` and ``_std``."""
-    rows = []
-    for agent in config.agents:
-        mine = [r for r in results if r["agent"] == agent]
-        row: dict[str, Any] = {"agent": AGENTS[agent][0], "key": agent, "seeds": len(mine)}
-        for metric in METRICS:
-            values = np.array([_number(r[metric]) for r in mine])
-            finite = values[np.isfinite(values)]
-            row[f"{metric}_mean"] = float(finite.mean()) if finite.size else math.nan
-            row[f"{metric}_std"] = float(finite.std()) if finite.size else math.nan
-        rows.append(row)
-    return rows
-
-
-TABLE1_COLUMNS = ("agent", *(f"{m}_{s}" for m in METRICS for s in ("mean", "std")), "seeds")
-
-
-def _write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
-    with atomic_write(out / "table1.csv", "w") as f:
-        writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-
-    def cell(row: dict[str, Any], metric: str, digits: int = 1) -> str:
-        mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
-        return "n/a" if math.isnan(mean) else f"{mean:.{digits}f} +- {std:.{digits}f}"
-
-    table1 = ["| agent | seeds | ECP (%) | AATS (km/h) |", "|---|---|---|---|"]
-    table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
-    table4 = [
-        "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
-        "| interventions/km (steps) | interventions/km (events) | violations/km | episodes stuck |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
-        cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
-        cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
-        cells += [cell(r, "violations_per_km", 2), cell(r, "stuck_share", 2)]
-        table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
-    with atomic_write(out / "tables.md", "w") as f:
-        f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
-
-
-# --- figures ------------------------------------------------------------------------------------
-
-
-def _finished_seeds(out: Path, agent: str, seeds: int) -> list[int]:
-    """The seeds below ``seeds`` whose run finished (the figures show those, as the tables do)."""
-    return [s for s in range(seeds) if (Job(agent, s).directory(out) / "result.json").is_file()]
-
-
-def _learner_curves(out: Path, agent: str, seeds: int, key: str) -> tuple[np.ndarray, np.ndarray] | None:
-    """(steps, values (seeds, steps)) of an eval.csv column across the finished seeds."""
-    curves = []
-    for seed in _finished_seeds(out, agent, seeds):
-        rows = _read_csv(Job(agent, seed).directory(out) / "eval.csv")
-        if rows:
-            curves.append({int(_number(r["step"])): _metric(r, key) for r in rows})
-    if not curves:
-        return None
-    steps = sorted(set.intersection(*(set(c) for c in curves)))
-    if not steps:
-        return None
-    return np.array(steps), np.array([[c[s] for s in steps] for c in curves])
-
-
-def _window_rates(
-    out: Path, agent: str, seeds: int, window: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Training interventions/km and violations/km per ``window`` steps, (seeds, windows) each."""
-    per_seed = []
-    for seed in _finished_seeds(out, agent, seeds):
-        rows = _read_csv(Job(agent, seed).directory(out) / "episodes.csv")
-        if rows:
-            per_seed.append(rows)
-    if not per_seed:
-        return None
-    last = max(int(_number(r["step"])) for rows in per_seed for r in rows)
-    edges = np.arange(0, last + window, window)
-    interventions = np.full((len(per_seed), len(edges) - 1), np.nan)
-    violations = np.full_like(interventions, np.nan)
-    for i, rows in enumerate(per_seed):
-        step = np.array([_number(r["step"]) for r in rows])
-        bins = np.digitize(step, edges) - 1
-        for b in range(len(edges) - 1):
-            inside = [r for r, k in zip(rows, bins, strict=True) if k == b]
-            rates = _per_km(inside) if inside else None
-            if rates is not None and rates["distance_m"] > 0:
-                interventions[i, b] = rates["interventions_per_km"]
-                violations[i, b] = rates["violations_per_km"]
-    return edges[1:], interventions, violations
-
-
-def _band(ax: Any, x: np.ndarray, values: np.ndarray, agent: str) -> None:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # windows without an episode are NaN
-        mean, low, high = np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
-    color = f"C{LEARNERS.index(agent)}"  # one colour per agent in every figure
-    ax.plot(x, mean, label=AGENTS[agent][0], color=color)
-    ax.fill_between(x, low, high, alpha=0.2, color=color, linewidth=0)
-
-
-BASELINE_STYLES = {"random": ":", "saferandom": "--", "classical": "-."}  # grey lines, told apart
-
-
-def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
-    """fig4.png (evaluation ECP and AATS versus steps), fig8.png and fig9.png (training
-    interventions/km and violations/km per ``window`` steps); mean over seeds, min-max band;
-    agents without learning as dashed lines at their table values."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    learners = [a for a in config.agents if AGENTS[a][1] is not None]
-    baselines = [a for a in config.agents if AGENTS[a][1] is None]
-    results = [
-        _recomputed_result(Job(agent, seed), Job(agent, seed).directory(out))
-        for agent in config.agents
-        for seed in _finished_seeds(out, agent, config.seeds)
-    ]
-    table = {r["key"]: r for r in summarise(config, results)}
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, (key, label) in zip(
-        axes, (("ECP", "episode completion (%)"), ("AATS", "speed (km/h)")), strict=True
-    ):
-        for agent in learners:
-            curves = _learner_curves(out, agent, config.seeds, key)
-            if curves is not None:
-                _band(ax, curves[0], curves[1], agent)
-        for agent in baselines:
-            if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
-                ax.axhline(
-                    table[agent][f"{key}_mean"],
-                    linestyle=BASELINE_STYLES[agent],
-                    color="0.35",
-                    linewidth=1,
-                    label=AGENTS[agent][0],
-                )
-        ax.set_xlabel("training steps")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    if axes[0].get_legend_handles_labels()[0]:
-        axes[0].legend(fontsize=7)
-    fig.suptitle("Fig. 4: evaluation every 5,000 steps (1 lap from the start line, deterministic)")
-    fig.tight_layout()
-    _save(fig, out / "fig4.png")
-
-    for name, index, label in (("fig8.png", 1, "interventions / km"), ("fig9.png", 2, "violations / km")):
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for agent in learners:
-            rates = _window_rates(out, agent, config.seeds, window)
-            if rates is not None and (index == 2 or agent != "sac"):  # SAC never intervenes
-                _band(ax, rates[0], rates[index], agent)
-        ax.set_xlabel("training steps")
-        ax.set_ylabel(f"{label} (training, per {window:,} steps)")
-        # rates span orders of magnitude between agents (0.01 to 100 per km): linear to 0.1, log above
-        ax.set_yscale("symlog", linthresh=0.1)
-        ax.grid(alpha=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
-        else:
-            ax.text(0.5, 0.5, "no learner in this experiment", ha="center", transform=ax.transAxes)
-        fig.tight_layout()
-        _save(fig, out / name)
-
-
-def _save(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    with atomic_write(path) as f:
-        fig.savefig(f, format="png", dpi=120)
-    plt.close(fig)
+    results = runner.run_jobs(
+        run_job,
+        [runner.Job(key, (config.to_dict(), job.agent, job.seed, str(out))) for key, job in by_id.items()],
+        load=lambda job: runner.read_marker(_marker(by_id[job.id], out)),
+        save=save,
+        on_done=None if progress is None else lambda job, result, _: progress(by_id[job.id], result),
+        workers=workers,
+        ray_address=ray_address,
+    )
+    return {job: results[key] for key, job in by_id.items()}

@@ -1,0 +1,208 @@
+"""Tables 1 and 4 and Figs. 4, 8 and 9 of the main experiment (``hjspar.experiments.table1``),
+from the runs finished in its directory."""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hjspar._atomic import atomic_write
+from hjspar.experiments.table1 import (
+    AGENTS,
+    LEARNERS,
+    METRICS,
+    Job,
+    Table1Config,
+    as_number,
+    finished_result,
+    is_finished,
+    lap_metric,
+    per_km,
+    read_csv,
+)
+
+__all__ = ["TABLE1_COLUMNS", "plot_figures", "summarise", "write_tables"]
+
+
+def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per agent: ``agent`` (its label), ``seeds``, then ``<metric>_mean`` and ``_std``."""
+    rows = []
+    for agent in config.agents:
+        mine = [r for r in results if r["agent"] == agent]
+        row: dict[str, Any] = {"agent": AGENTS[agent][0], "key": agent, "seeds": len(mine)}
+        for metric in METRICS:
+            values = np.array([as_number(r[metric]) for r in mine])
+            finite = values[np.isfinite(values)]
+            row[f"{metric}_mean"] = float(finite.mean()) if finite.size else math.nan
+            row[f"{metric}_std"] = float(finite.std()) if finite.size else math.nan
+        rows.append(row)
+    return rows
+
+
+TABLE1_COLUMNS = ("agent", *(f"{m}_{s}" for m in METRICS for s in ("mean", "std")), "seeds")
+
+
+def write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
+    with atomic_write(out / "table1.csv", "w") as f:
+        writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+    def cell(row: dict[str, Any], metric: str, digits: int = 1) -> str:
+        mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
+        return "n/a" if math.isnan(mean) else f"{mean:.{digits}f} +- {std:.{digits}f}"
+
+    table1 = ["| agent | seeds | ECP (%) | AATS (km/h) |", "|---|---|---|---|"]
+    table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
+    table4 = [
+        "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
+        "| interventions/km (steps) | interventions/km (events) | violations/km | episodes stuck |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
+        cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
+        cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
+        cells += [cell(r, "violations_per_km", 2), cell(r, "stuck_share", 2)]
+        table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
+    with atomic_write(out / "tables.md", "w") as f:
+        f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
+
+
+# --- figures ------------------------------------------------------------------------------------
+
+
+def _finished_seeds(out: Path, agent: str, seeds: int) -> list[int]:
+    """The seeds below ``seeds`` whose run finished (the figures show those, as the tables do)."""
+    return [s for s in range(seeds) if is_finished(Job(agent, s), out)]
+
+
+def _learner_curves(out: Path, agent: str, seeds: int, key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, values (seeds, steps)) of an eval.csv column across the finished seeds."""
+    curves = []
+    for seed in _finished_seeds(out, agent, seeds):
+        rows = read_csv(Job(agent, seed).directory(out) / "eval.csv")
+        if rows:
+            curves.append({int(as_number(r["step"])): lap_metric(r, key) for r in rows})
+    if not curves:
+        return None
+    steps = sorted(set.intersection(*(set(c) for c in curves)))
+    if not steps:
+        return None
+    return np.array(steps), np.array([[c[s] for s in steps] for c in curves])
+
+
+def _window_rates(
+    out: Path, agent: str, seeds: int, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Training interventions/km and violations/km per ``window`` steps, (seeds, windows) each."""
+    per_seed = []
+    for seed in _finished_seeds(out, agent, seeds):
+        rows = read_csv(Job(agent, seed).directory(out) / "episodes.csv")
+        if rows:
+            per_seed.append(rows)
+    if not per_seed:
+        return None
+    last = max(int(as_number(r["step"])) for rows in per_seed for r in rows)
+    edges = np.arange(0, last + window, window)
+    interventions = np.full((len(per_seed), len(edges) - 1), np.nan)
+    violations = np.full_like(interventions, np.nan)
+    for i, rows in enumerate(per_seed):
+        step = np.array([as_number(r["step"]) for r in rows])
+        bins = np.digitize(step, edges) - 1
+        for b in range(len(edges) - 1):
+            inside = [r for r, k in zip(rows, bins, strict=True) if k == b]
+            rates = per_km(inside) if inside else None
+            if rates is not None and rates["distance_m"] > 0:
+                interventions[i, b] = rates["interventions_per_km"]
+                violations[i, b] = rates["violations_per_km"]
+    return edges[1:], interventions, violations
+
+
+def _band(ax: Any, x: np.ndarray, values: np.ndarray, agent: str) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # windows without an episode are NaN
+        mean, low, high = np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
+    color = f"C{LEARNERS.index(agent)}"  # one colour per agent in every figure
+    ax.plot(x, mean, label=AGENTS[agent][0], color=color)
+    ax.fill_between(x, low, high, alpha=0.2, color=color, linewidth=0)
+
+
+BASELINE_STYLES = {"random": ":", "saferandom": "--", "classical": "-."}  # grey lines, told apart
+
+
+def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
+    """fig4.png (evaluation ECP and AATS versus steps), fig8.png and fig9.png (training
+    interventions/km and violations/km per ``window`` steps); mean over seeds, min-max band;
+    agents without learning as dashed lines at their table values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    learners = [a for a in config.agents if AGENTS[a][1] is not None]
+    baselines = [a for a in config.agents if AGENTS[a][1] is None]
+    results = [
+        finished_result(Job(agent, seed), out)
+        for agent in config.agents
+        for seed in _finished_seeds(out, agent, config.seeds)
+    ]
+    table = {r["key"]: r for r in summarise(config, results)}
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, (key, label) in zip(
+        axes, (("ECP", "episode completion (%)"), ("AATS", "speed (km/h)")), strict=True
+    ):
+        for agent in learners:
+            curves = _learner_curves(out, agent, config.seeds, key)
+            if curves is not None:
+                _band(ax, curves[0], curves[1], agent)
+        for agent in baselines:
+            if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
+                ax.axhline(
+                    table[agent][f"{key}_mean"],
+                    linestyle=BASELINE_STYLES[agent],
+                    color="0.35",
+                    linewidth=1,
+                    label=AGENTS[agent][0],
+                )
+        ax.set_xlabel("training steps")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=7)
+    fig.suptitle("Fig. 4: evaluation every 5,000 steps (1 lap from the start line, deterministic)")
+    fig.tight_layout()
+    _save(fig, out / "fig4.png")
+
+    for name, index, label in (("fig8.png", 1, "interventions / km"), ("fig9.png", 2, "violations / km")):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for agent in learners:
+            rates = _window_rates(out, agent, config.seeds, window)
+            if rates is not None and (index == 2 or agent != "sac"):  # SAC never intervenes
+                _band(ax, rates[0], rates[index], agent)
+        ax.set_xlabel("training steps")
+        ax.set_ylabel(f"{label} (training, per {window:,} steps)")
+        # rates span orders of magnitude between agents (0.01 to 100 per km): linear to 0.1, log above
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "no learner in this experiment", ha="center", transform=ax.transAxes)
+        fig.tight_layout()
+        _save(fig, out / name)
+
+
+def _save(fig: Any, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    with atomic_write(path) as f:
+        fig.savefig(f, format="png", dpi=120)
+    plt.close(fig)
