@@ -119,9 +119,8 @@ class FlatAdam(torch.optim.Adam):
 
 def _plain_adam(group: dict) -> bool:
     """Whether ``Adam.step`` would make exactly the functional call ``FlatAdam.step`` makes."""
-    return not any(
-        group.get(k) for k in ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
-    )
+    special = ("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay")
+    return not any(group.get(k) for k in special)
 
 
 @torch.no_grad()

@@ -155,14 +155,41 @@ def _regress(
     name: str,
     log: Callable[[str], None],
 ) -> list[float]:
+    """Minibatch MSE of ``predict(positions)`` against ``targets[positions]``, positions into
+    ``inputs`` shuffled each epoch."""
+    return _minimise(
+        model,
+        lambda idx: F.mse_loss(predict(idx), targets[idx]),
+        torch.arange(len(inputs)),
+        epochs,
+        batch_size,
+        lr,
+        rng,
+        name,
+        log,
+    )
+
+
+def _minimise(
+    model: torch.nn.Module,
+    loss_of: Callable[[torch.Tensor], torch.Tensor],
+    rows: torch.Tensor,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    rng: np.random.Generator,
+    name: str,
+    log: Callable[[str], None],
+) -> list[float]:
+    """Adam on ``loss_of(minibatch of rows)``, ``epochs`` shuffled passes; the mean loss per epoch."""
     optimizer = make_adam(model.parameters(), lr)
     history = []
     for epoch in range(epochs):
-        perm = torch.as_tensor(rng.permutation(len(inputs)))
+        perm = rows[torch.as_tensor(rng.permutation(len(rows)))]
         total = 0.0
         for i in range(0, len(perm), batch_size):
             idx = perm[i : i + batch_size]
-            loss = F.mse_loss(predict(idx), targets[idx])
+            loss = loss_of(idx)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -359,30 +386,19 @@ def _fit_dueling_critic(
 ) -> list[float]:
     """V_S(x) onto V_HJ(x), and A_S(x, u) onto its target at the record's action and at a fresh
     uniform action (so the dataset's actions are not the only ones the head sees)."""
-    optimizer = make_adam(critic.parameters(), cfg.lr)
-    history = []
-    for epoch in range(cfg.epochs):
-        perm = train[torch.as_tensor(rng.permutation(len(train)))]
-        total = 0.0
-        for i in range(0, len(perm), cfg.batch_size):
-            idx = perm[i : i + cfg.batch_size]
-            picked = idx.numpy()
-            random_actions = rng.uniform(-1, 1, size=(len(idx), 2)).astype(np.float32)
-            x = obs[idx]
-            value, advantage = critic.value_and_advantage(x, torch.as_tensor(actions[picked]))
-            random_advantage = critic.advantage(x, torch.as_tensor(random_actions))
-            loss = (
-                F.mse_loss(value, values[idx])
-                + F.mse_loss(advantage, advantage_target(actions[picked], picked))
-                + F.mse_loss(random_advantage, advantage_target(random_actions, picked))
-            )
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total += loss.item() * len(idx)
-        history.append(total / len(perm))
-        log(f"critic epoch {epoch + 1}: MSE {history[-1]:.4f}")
-    return history
+
+    def loss_of(idx: torch.Tensor) -> torch.Tensor:
+        picked = idx.numpy()
+        random_actions = rng.uniform(-1, 1, size=(len(idx), 2)).astype(np.float32)
+        value, advantage = critic.value_and_advantage(obs[idx], torch.as_tensor(actions[picked]))
+        random_advantage = critic.advantage(obs[idx], torch.as_tensor(random_actions))
+        return (
+            F.mse_loss(value, values[idx])
+            + F.mse_loss(advantage, advantage_target(actions[picked], picked))
+            + F.mse_loss(random_advantage, advantage_target(random_actions, picked))
+        )
+
+    return _minimise(critic, loss_of, train, cfg.epochs, cfg.batch_size, cfg.lr, rng, "critic", log)
 
 
 def _simulator_report(
