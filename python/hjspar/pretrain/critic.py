@@ -143,33 +143,6 @@ def split_by_episode(episodes: np.ndarray, fraction: float, rng: np.random.Gener
     return np.isin(episodes, rng.choice(unique, size=count, replace=False))
 
 
-def _regress(
-    model: torch.nn.Module,
-    predict: Callable[[torch.Tensor], torch.Tensor],
-    inputs: torch.Tensor,
-    targets: torch.Tensor,
-    epochs: int,
-    batch_size: int,
-    lr: float,
-    rng: np.random.Generator,
-    name: str,
-    log: Callable[[str], None],
-) -> list[float]:
-    """Minibatch MSE of ``predict(positions)`` against ``targets[positions]``, positions into
-    ``inputs`` shuffled each epoch."""
-    return _minimise(
-        model,
-        lambda idx: F.mse_loss(predict(idx), targets[idx]),
-        torch.arange(len(inputs)),
-        epochs,
-        batch_size,
-        lr,
-        rng,
-        name,
-        log,
-    )
-
-
 def _minimise(
     model: torch.nn.Module,
     loss_of: Callable[[torch.Tensor], torch.Tensor],
@@ -310,11 +283,12 @@ def pretrain_critic(
         critic, obs, actions_np, values, train, advantage_target, cfg, rng, log
     )
     actor = SquashedGaussianActor()
-    actor_history = _regress(
+    actor_history = _minimise(
         actor,
-        lambda i: actor(obs[train[i]], deterministic=True, with_log_prob=False)[0],
+        lambda idx: F.mse_loss(
+            actor(obs[idx], deterministic=True, with_log_prob=False)[0], safe_actions[idx]
+        ),
         train,
-        safe_actions[train],
         cfg.actor_epochs,
         cfg.batch_size,
         cfg.lr,
@@ -324,11 +298,10 @@ def pretrain_critic(
     )
     # the warm start this one replaces: Q_S(x, a) regressed onto V_HJ(x) with the executed action
     plain = QNetwork()
-    _regress(
+    _minimise(
         plain,
-        lambda i: plain(obs[train[i]], actions[train[i]]),
+        lambda idx: F.mse_loss(plain(obs[idx], actions[idx]), values[idx]),
         train,
-        values[train],
         cfg.epochs,
         cfg.batch_size,
         cfg.lr,
