@@ -7,6 +7,7 @@ first and compared with what the caller expects and with the bytes actually ther
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import zipfile
@@ -113,3 +114,16 @@ def require_npz(path: str | os.PathLike[str]) -> None:
     if start == b"\x93NUMPY":
         raise ValueError("it is a NumPy .npy array, not an .npz archive")
     raise ValueError("it is not an .npz archive (a CSV or text file, or a truncated download?)")
+
+
+def npz_metadata(data: np.lib.npyio.NpzFile, size: int, expected_format: str, expected_version: int) -> dict:
+    """The JSON ``metadata`` entry of an hjspar ``.npz`` file, checked to be an object of the
+    expected format and version (``size``: the archive's bytes, for the header check)."""
+    meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
+    if not isinstance(meta, dict):
+        raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
+    if meta.get("format") != expected_format:
+        raise ValueError(f"format is {meta.get('format')!r}, expected {expected_format!r}")
+    if meta.get("version") != expected_version:
+        raise ValueError(f"format version {meta.get('version')} is not supported")
+    return meta

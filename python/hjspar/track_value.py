@@ -27,7 +27,7 @@ import numpy as np
 from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar._native import core
-from hjspar._npy import npz_array, require_npz
+from hjspar._npy import npz_array, npz_metadata, require_npz
 from hjspar.segments import Segment, SolveParams
 from hjspar.track import Track
 
@@ -191,14 +191,7 @@ _ERRORS = (OSError, KeyError, ValueError, TypeError, AttributeError, zipfile.Bad
 
 
 def _metadata(data: np.lib.npyio.NpzFile, size: int) -> dict:
-    meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
-    if not isinstance(meta, dict):
-        raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
-    if meta.get("format") != TRACK_VALUE_FORMAT:
-        raise ValueError(f"format is {meta.get('format')!r}, expected {TRACK_VALUE_FORMAT!r}")
-    if meta.get("version") != TRACK_VALUE_VERSION:
-        raise ValueError(f"format version {meta.get('version')} is not supported")
-    return meta
+    return npz_metadata(data, size, TRACK_VALUE_FORMAT, TRACK_VALUE_VERSION)
 
 
 def check_track_value_file(path: str | os.PathLike[str]) -> dict:

@@ -12,7 +12,7 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar._native import core
-from hjspar._npy import npz_array, require_npz
+from hjspar._npy import npz_array, npz_metadata, require_npz
 from hjspar.dynamics import Dynamics, dynamics_from_dict
 from hjspar.grid import Grid
 from hjspar.settings import SolverSettings
@@ -128,13 +128,7 @@ def load_value(path: str | os.PathLike[str]) -> Value:
         require_npz(path)
         with open(path, "rb") as f, np.load(f, allow_pickle=False) as data:
             size = os.fstat(f.fileno()).st_size
-            meta = json.loads(str(npz_array(data, "metadata", "metadata", shape=(), archive_bytes=size)))
-            if not isinstance(meta, dict):
-                raise ValueError(f"metadata is a JSON {type(meta).__name__}, expected an object")
-            if meta.get("format") != VALUE_FORMAT:
-                raise ValueError(f"format is {meta.get('format')!r}, expected {VALUE_FORMAT!r}")
-            if meta.get("version") != VALUE_FORMAT_VERSION:
-                raise ValueError(f"format version {meta.get('version')} is not supported")
+            meta = npz_metadata(data, size, VALUE_FORMAT, VALUE_FORMAT_VERSION)
             grid = Grid.from_dict(meta["grid"])
             times = None
             if "times.npy" in data.zip.namelist():
