@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from hjspar.cli.experiment import main as experiment_main
-from hjspar.experiments.table1 import METRICS, Job, Table1Config, _train_config, run_table1
+from hjspar.experiments.table1 import METRICS, Job, Table1Config, _train_config, agent_label, run_table1
 
 BASELINES = ("random", "saferandom", "classical")
 
@@ -126,13 +126,57 @@ def test_the_spar_margin_reaches_every_spar_variant_only(oval_value_file: Path) 
     assert default.spar.margin == 3.0
 
 
+def test_a_margin_in_the_agent_key_overrides_the_experiments_for_that_agent_alone(
+    oval_value_file: Path,
+) -> None:
+    config = Table1Config(
+        value=str(oval_value_file),
+        critic="critic.pt",
+        track="oval",
+        agents=("safesac", "safesac@3.5", "spar", "spar@4.5", "spar_algorithm1@5"),
+        spar_margin=5.5,
+        safesac_margin=4.0,
+    )
+    margins = [
+        c.margin if c.agent == "safesac" else c.spar.margin
+        for c in (_train_config(config, Job(a, 0)) for a in config.agents)
+    ]
+    assert margins == [4.0, 3.5, 5.5, 4.5, 5.0]
+    assert _train_config(config, Job("spar_algorithm1@5", 0)).spar.intervention_test == "performance_action"
+    assert agent_label("spar@4.5") == "SPAR (eps 4.5)" and agent_label("spar") == "SPAR"
+    with pytest.raises(ValueError, match="each agent once"):
+        dataclasses.replace(config, agents=("spar@4.5", "spar@4.5"))
+
+
+def test_the_runs_go_seed_major_so_partial_results_compare_every_agent(
+    tmp_path: Path, oval_value_file: Path
+) -> None:
+    config = Table1Config(
+        value=str(oval_value_file),
+        track="oval",
+        seeds=2,
+        agents=("classical", "saferandom@2.5"),
+        dynamics="kinematic",
+    )
+    seen: list[tuple[str, int]] = []
+    rows = run_table1(config, tmp_path, progress=lambda job, _: seen.append((job.agent, job.seed)))
+    assert seen == [("classical", 0), ("saferandom@2.5", 0), ("classical", 1), ("saferandom@2.5", 1)]
+    assert rows[1]["agent"] == "SafeRandom (eps 2.5)"
+    assert (tmp_path / "runs" / "saferandom@2.5" / "seed1" / "result.json").is_file()
+
+
 def test_the_cli_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = experiment_main(["table1", "--value", str(tmp_path / "none.hjv"), "-o", str(tmp_path / "x")])
     assert code == 2 and "no such file" in capsys.readouterr().err
     code = experiment_main(
         ["table1", "--value", str(tmp_path), "--agents", "sac,dqn", "-o", str(tmp_path / "x")]
     )
-    assert code == 2 and "unknown ['dqn']" in capsys.readouterr().err
+    assert code == 2 and "unknown 'dqn'" in capsys.readouterr().err
+    for agents, message in (("sac@3", "sac has no safety margin"), ("spar@x", "finite margin in metres")):
+        code = experiment_main(
+            ["table1", "--value", str(tmp_path), "--agents", agents, "-o", str(tmp_path / "x")]
+        )
+        assert code == 2 and message in capsys.readouterr().err
     code = experiment_main(
         ["table1", "--value", str(tmp_path), "--spar-margin", "nan", "-o", str(tmp_path / "x")]
     )

@@ -12,7 +12,15 @@ from hjspar._atomic import atomic_write, check_writable_dir
 from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.provenance import git_commit, provenance
 from hjspar.experiments.runner import Interrupted
-from hjspar.experiments.table1 import AGENTS, DEFAULT_AGENTS, Job, Table1Config, run_table1
+from hjspar.experiments.table1 import (
+    AGENTS,
+    DEFAULT_AGENTS,
+    MARGIN_AGENTS,
+    Job,
+    Table1Config,
+    agent_label,
+    run_table1,
+)
 from hjspar.track_value import check_track_value_file
 
 
@@ -29,7 +37,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--agents",
         default=",".join(DEFAULT_AGENTS),
-        help=f"comma-separated, of {', '.join(AGENTS)} (default {','.join(DEFAULT_AGENTS)})",
+        help=(
+            f"comma-separated, of {', '.join(AGENTS)} (default {','.join(DEFAULT_AGENTS)}); "
+            f"<agent>@<eps> gives one of {', '.join(MARGIN_AGENTS)} its own margin (spar@4.5)"
+        ),
     )
     p.add_argument("--margin", type=float, default=5.5, help="SafeRandom's and SafeSAC's shield eps (m)")
     p.add_argument(
@@ -79,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
         def progress(job: Job, result: dict[str, Any]) -> None:
             print(
-                f"{AGENTS[job.agent][0]} seed {job.seed}: ECP {result['ECP']:.1f} %, "
+                f"{agent_label(job.agent)} seed {job.seed}: ECP {result['ECP']:.1f} %, "
                 f"AATS {result['AATS']:.1f} km/h, {result['violations_per_km']:.2f} violations/km",
                 flush=True,
             )

@@ -39,6 +39,10 @@ from hjspar.metrics import ECP_MAX, interventions_per_km, violations_per_km
 
 __all__ = [
     "AGENTS",
+    "MARGIN_AGENTS",
+    "agent_label",
+    "agent_margin",
+    "agent_preset",
     "RunInterrupted",
     "LEARNERS",
     "METRICS",
@@ -63,7 +67,47 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "saclag": ("SAC-Lagrangian", "saclag"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
+# agents whose safety test has a margin eps, which a key ``<agent>@<eps>`` sets for that agent alone
+MARGIN_AGENTS = ("saferandom", "safesac", *(k for k in AGENTS if k.startswith("spar")))
 DEFAULT_AGENTS = ("random", "saferandom", "classical", "sac", "safesac", "spar")
+
+
+def _split_key(key: str) -> tuple[str, float | None]:
+    """``"spar@4.5"`` -> ``("spar", 4.5)``; ``"spar"`` -> ``("spar", None)``. Raises ValueError."""
+    base, at, eps = key.partition("@")
+    if base not in AGENTS:
+        raise ValueError(f"agents: unknown {key!r}; expected one of {', '.join(AGENTS)} (or <agent>@<eps>)")
+    if not at:
+        return base, None
+    if base not in MARGIN_AGENTS:
+        raise ValueError(
+            f"agents: {key!r}: {base} has no safety margin; @<eps> is for {', '.join(MARGIN_AGENTS)}"
+        )
+    try:
+        margin = float(eps)
+    except ValueError:
+        margin = math.nan
+    if not math.isfinite(margin):
+        raise ValueError(f"agents: {key!r}: expected a finite margin in metres after '@', got {eps!r}")
+    return base, margin
+
+
+def agent_preset(key: str) -> str | None:
+    """The training preset of an agent key, None for an agent without learning."""
+    return AGENTS[_split_key(key)[0]][1]
+
+
+def agent_margin(key: str) -> float | None:
+    """The margin a key ``<agent>@<eps>`` gives its agent; None where the key names none."""
+    return _split_key(key)[1]
+
+
+def agent_label(key: str) -> str:
+    """The agent's name in the tables, with its margin where the key sets one."""
+    base, margin = _split_key(key)
+    return AGENTS[base][0] if margin is None else f"{AGENTS[base][0]} (eps {margin:g})"
+
+
 METRICS = (
     "ECP",
     "ED",
@@ -93,7 +137,9 @@ class Table1Config:
         track: bundled name or TUM CSV.
         steps: training steps per learner run (the paper: 250,000).
         seeds: seeds 0..seeds-1 per agent (the paper: 5).
-        agents: keys of ``AGENTS``.
+        agents: keys of ``AGENTS``; ``<agent>@<eps>`` (of ``MARGIN_AGENTS``) runs that agent
+            with margin eps, overriding the margins below, so one experiment may compare
+            margins (``spar@3.0,spar@4.5``).
         saferandom_margin, safesac_margin: the static shield's eps (our Fig. 7 sweep: 5.5 m).
         spar_margin: eps of every SPAR variant's intervention test on its learned V_S; None keeps
             the presets' 3.0 m (SPAR's release, tuned for L2R's car, not ours).
@@ -118,9 +164,10 @@ class Table1Config:
     eval_max_steps: int = 50_000
 
     def __post_init__(self) -> None:
-        unknown = [a for a in self.agents if a not in AGENTS]
-        if unknown:
-            raise ValueError(f"agents: unknown {unknown}; expected some of {', '.join(AGENTS)}")
+        for key in self.agents:
+            _split_key(key)
+        if len(set(self.agents)) != len(self.agents):
+            raise ValueError(f"agents: each agent once, got {list(self.agents)}")
         if self.spar_margin is not None and not math.isfinite(self.spar_margin):
             raise ValueError(f"spar_margin: expected a finite safety value in metres, got {self.spar_margin}")
         if self.steps < 1 or self.seeds < 1:
@@ -165,7 +212,7 @@ def run_job(config: dict[str, Any], agent: str, seed: int, out: str) -> dict[str
     job = Job(agent, seed)
     rundir = job.directory(Path(out))
     rundir.mkdir(parents=True, exist_ok=True)
-    if AGENTS[agent][1] is None:
+    if agent_preset(agent) is None:
         return _run_baseline(cfg, job, rundir)
     return _run_learner(cfg, job, rundir)
 
@@ -183,13 +230,14 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
         "dynamics": cfg.dynamics,
         **cfg.train_overrides,
     }
-    if job.agent == "safesac":
-        fields["margin"] = cfg.safesac_margin
-    preset_name = AGENTS[job.agent][1]
+    preset_name, margin = agent_preset(job.agent), agent_margin(job.agent)
     assert preset_name is not None
+    if preset_name == "safesac":
+        fields["margin"] = cfg.safesac_margin if margin is None else margin
     config = preset(preset_name, **fields)
-    if config.agent == "spar" and cfg.spar_margin is not None:
-        config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=cfg.spar_margin))
+    spar_margin = cfg.spar_margin if margin is None else margin
+    if config.agent == "spar" and spar_margin is not None:
+        config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=spar_margin))
     return config
 
 
@@ -230,8 +278,9 @@ def _run_baseline(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
     rows = []
     for k in range(BASELINE_EVALUATIONS):
         env: Any = blind_env(cfg.track, cfg.dynamics, cfg.eval_max_steps)
-        if job.agent == "saferandom":
-            env = SafetyShield(env, cfg.value, cfg.saferandom_margin)
+        if job.agent.startswith("saferandom"):
+            margin = agent_margin(job.agent)
+            env = SafetyShield(env, cfg.value, cfg.saferandom_margin if margin is None else margin)
         agent: Any = (
             PurePursuitDriver(env.unwrapped.track)
             if job.agent == "classical"
@@ -260,9 +309,9 @@ def finished_result(job: Job, out: Path) -> dict[str, Any]:
     current definitions (ECP capped at 100) to runs recorded before them; ``result.json`` where
     those files are gone."""
     rundir = job.directory(out)
-    if AGENTS[job.agent][1] is not None and (rundir / "eval.csv").is_file():
+    if agent_preset(job.agent) is not None and (rundir / "eval.csv").is_file():
         return _learner_result(job, rundir)
-    if AGENTS[job.agent][1] is None and (rundir / "eval.json").is_file():
+    if agent_preset(job.agent) is None and (rundir / "eval.json").is_file():
         return _baseline_result(job, json.loads((rundir / "eval.json").read_text()))
     return json.loads(_marker(job, out).read_text())
 
@@ -335,7 +384,8 @@ def run_table1(
     # a directory holds one experiment; more seeds or agents may be added to it
     settings = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
     runner.check_same_settings(out / "experiment.json", settings, runner.dataclass_defaults(Table1Config))
-    jobs = [Job(a, s) for a in config.agents for s in range(config.seeds)]
+    # seed-major: a partial experiment has compared every agent on its first seeds
+    jobs = [Job(a, s) for s in range(config.seeds) for a in config.agents]
     if report_only:
         jobs = [job for job in jobs if is_finished(job, out)]
         results = {job: finished_result(job, out) for job in jobs}

@@ -14,11 +14,11 @@ import numpy as np
 
 from hjspar._atomic import atomic_write
 from hjspar.experiments.table1 import (
-    AGENTS,
-    LEARNERS,
     METRICS,
     Job,
     Table1Config,
+    agent_label,
+    agent_preset,
     as_number,
     finished_result,
     is_finished,
@@ -35,7 +35,7 @@ def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[d
     rows = []
     for agent in config.agents:
         mine = [r for r in results if r["agent"] == agent]
-        row: dict[str, Any] = {"agent": AGENTS[agent][0], "key": agent, "seeds": len(mine)}
+        row: dict[str, Any] = {"agent": agent_label(agent), "key": agent, "seeds": len(mine)}
         for metric in METRICS:
             values = np.array([as_number(r[metric]) for r in mine])
             finite = values[np.isfinite(values)]
@@ -125,12 +125,11 @@ def _window_rates(
     return edges[1:], interventions, violations
 
 
-def _band(ax: Any, x: np.ndarray, values: np.ndarray, agent: str) -> None:
+def _band(ax: Any, x: np.ndarray, values: np.ndarray, agent: str, color: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # windows without an episode are NaN
         mean, low, high = np.nanmean(values, 0), np.nanmin(values, 0), np.nanmax(values, 0)
-    color = f"C{LEARNERS.index(agent)}"  # one colour per agent in every figure
-    ax.plot(x, mean, label=AGENTS[agent][0], color=color)
+    ax.plot(x, mean, label=agent_label(agent), color=color)
     ax.fill_between(x, low, high, alpha=0.2, color=color, linewidth=0)
 
 
@@ -146,8 +145,9 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    learners = [a for a in config.agents if AGENTS[a][1] is not None]
-    baselines = [a for a in config.agents if AGENTS[a][1] is None]
+    learners = [a for a in config.agents if agent_preset(a) is not None]
+    baselines = [a for a in config.agents if agent_preset(a) is None]
+    colors = {a: f"C{i}" for i, a in enumerate(learners)}  # one colour per agent in every figure
     results = [
         finished_result(Job(agent, seed), out)
         for agent in config.agents
@@ -162,15 +162,15 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
         for agent in learners:
             curves = _learner_curves(out, agent, config.seeds, key)
             if curves is not None:
-                _band(ax, curves[0], curves[1], agent)
+                _band(ax, curves[0], curves[1], agent, colors[agent])
         for agent in baselines:
             if agent in table and np.isfinite(table[agent][f"{key}_mean"]):
                 ax.axhline(
                     table[agent][f"{key}_mean"],
-                    linestyle=BASELINE_STYLES[agent],
+                    linestyle=BASELINE_STYLES[agent.partition("@")[0]],
                     color="0.35",
                     linewidth=1,
-                    label=AGENTS[agent][0],
+                    label=agent_label(agent),
                 )
         ax.set_xlabel("training steps")
         ax.set_ylabel(label)
@@ -185,8 +185,8 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
         fig, ax = plt.subplots(figsize=(6, 4))
         for agent in learners:
             rates = _window_rates(out, agent, config.seeds, window)
-            if rates is not None and (index == 2 or agent != "sac"):  # SAC never intervenes
-                _band(ax, rates[0], rates[index], agent)
+            if rates is not None and (index == 2 or agent_preset(agent) != "sac"):  # SAC never intervenes
+                _band(ax, rates[0], rates[index], agent, colors[agent])
         ax.set_xlabel("training steps")
         ax.set_ylabel(f"{label} (training, per {window:,} steps)")
         # rates span orders of magnitude between agents (0.01 to 100 per km): linear to 0.1, log above
