@@ -196,6 +196,7 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
         "buffer_size": 2_000,
         "max_episode_steps": 200,
         "device": "cpu",
+        "random_steps": 100,
         "sac": {"batch_size": 32},
     }
     config = Table1Config(
@@ -219,4 +220,7 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     assert steps == [100, 200, 300]  # resumed at 200, not restarted
     for row in rows:
         assert row["ECP_mean"] >= 0 and row["seeds"] == 1
+        assert row["learning_violations_per_km_mean"] >= 0  # episodes after the 100 random steps
     assert (out / "fig4.png").stat().st_size > 0
+    assert (out / "critic_gap.png").stat().st_size > 0  # SPAR logged V_S - V_HJ
+    assert "violations/km after the random phase" in (out / "tables.md").read_text()

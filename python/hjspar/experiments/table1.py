@@ -119,6 +119,7 @@ METRICS = (
     "interventions_per_km",
     "intervention_events_per_km",
     "violations_per_km",
+    "learning_violations_per_km",
     "stuck_share",
 )
 LAP_METRICS = METRICS[:7]
@@ -266,7 +267,21 @@ def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
         "evaluations": len(evaluations),
         **_last_evaluations(evaluations),
         **per_km(episodes),
+        "learning_violations_per_km": _learning_violations_per_km(rundir, episodes),
     }
+
+
+def _learning_violations_per_km(rundir: Path, episodes: Sequence[dict[str, Any]]) -> float:
+    """Violations per km of the episodes that ended after the run's uniform random phase
+    (``random_steps``: the learner's own policy and safety layer at work)."""
+    config_file = rundir / "config.json"
+    if not config_file.is_file():
+        return math.nan
+    random_steps = json.loads(config_file.read_text()).get("random_steps")
+    if not isinstance(random_steps, int):
+        return math.nan
+    learning = [r for r in episodes if as_number(r["step"]) > random_steps]
+    return per_km(learning)["violations_per_km"] if learning else math.nan
 
 
 def _run_baseline(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
@@ -301,6 +316,7 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
         "evaluations": len(rows),
         **{m: float(np.mean([lap_metric(r, m) for r in rows])) for m in LAP_METRICS},
         **per_km(rows),
+        "learning_violations_per_km": math.nan,  # no learning phase
     }
 
 

@@ -27,7 +27,7 @@ from hjspar.experiments.table1 import (
     read_csv,
 )
 
-__all__ = ["TABLE1_COLUMNS", "plot_figures", "summarise", "write_tables"]
+__all__ = ["TABLE1_COLUMNS", "plot_critic_gap", "plot_figures", "summarise", "write_tables"]
 
 
 def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -62,14 +62,16 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
     table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
     table4 = [
         "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
-        "| interventions/km (steps) | interventions/km (events) | violations/km | episodes stuck |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| interventions/km (steps) | interventions/km (events) | violations/km "
+        "| violations/km after the random phase | episodes stuck |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
         cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
         cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
-        cells += [cell(r, "violations_per_km", 2), cell(r, "stuck_share", 2)]
+        cells += [cell(r, "violations_per_km", 2), cell(r, "learning_violations_per_km", 2)]
+        cells += [cell(r, "stuck_share", 2)]
         table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
     with atomic_write(out / "tables.md", "w") as f:
         f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
@@ -198,6 +200,78 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
             ax.text(0.5, 0.5, "no learner in this experiment", ha="center", transform=ax.transAxes)
         fig.tight_layout()
         _save(fig, out / name)
+    plot_critic_gap(config, out)
+
+
+def _gap_by_bin(out: Path, agent: str, seeds: int, by: str, after: int) -> dict[str, list[float]]:
+    """Per bin of ``by`` (speed or l), each finished seed's count-weighted mean V_S - V_HJ over the
+    rows of its ``critic_gap.csv`` logged after step ``after``."""
+    per_bin: dict[str, list[float]] = {}
+    for seed in _finished_seeds(out, agent, seeds):
+        rows = [
+            r
+            for r in read_csv(Job(agent, seed).directory(out) / "critic_gap.csv")
+            if r["by"] == by and as_number(r["step"]) > after
+        ]
+        for label in dict.fromkeys(r["bin"] for r in rows):
+            mine = [r for r in rows if r["bin"] == label]
+            counts = np.array([as_number(r["count"]) for r in mine])
+            means = np.array([as_number(r["gap_mean"]) for r in mine])
+            per_bin.setdefault(label, []).append(float(np.sum(counts * means) / np.sum(counts)))
+    return per_bin
+
+
+def plot_critic_gap(config: Table1Config, out: Path) -> bool:
+    """critic_gap.png: the learned safety value minus the HJ one at the visited states, binned by
+    speed and by distance to the edge, over each run's second half (mean over seeds, min-max
+    bars); below zero the learned value is the more conservative. False where no run logged it."""
+    from hjspar.training.diagnostics import L_EDGES, SPEED_EDGES, bin_label
+
+    learners = [a for a in config.agents if agent_preset(a) is not None]
+    gaps = {
+        by: {a: _gap_by_bin(out, a, config.seeds, by, config.steps // 2) for a in learners}
+        for by in ("speed", "l")
+    }
+    if not any(gaps["speed"].values()):
+        return False
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, by, edges, xlabel in (
+        (axes[0], "speed", SPEED_EDGES, "speed (m/s)"),
+        (axes[1], "l", L_EDGES, "distance to the track edge l(x) (m)"),
+    ):
+        labels = [bin_label(lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+        shown = [a for a in learners if gaps[by][a]]
+        for i, agent in enumerate(shown):
+            x = [k for k, label in enumerate(labels) if label in gaps[by][agent]]
+            seeds = [np.array(gaps[by][agent][labels[k]]) for k in x]
+            mean = np.array([v.mean() for v in seeds])
+            low, high = mean - [v.min() for v in seeds], [v.max() for v in seeds] - mean
+            offset = (i - (len(shown) - 1) / 2) * 0.8 / max(len(shown), 1)
+            ax.errorbar(
+                np.array(x) + offset,
+                mean,
+                yerr=[low, high],
+                fmt="o-",
+                ms=3,
+                capsize=2,
+                label=agent_label(agent),
+                color=f"C{learners.index(agent)}",
+            )
+        ax.axhline(0.0, color="0.3", linewidth=0.8)
+        ax.set_xticks(range(len(labels)), labels)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("V_S - V_HJ (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("learned minus HJ safety value at the visited states, second half of training")
+    fig.tight_layout()
+    _save(fig, out / "critic_gap.png")
+    return True
 
 
 def _save(fig: Any, path: Path) -> None:
