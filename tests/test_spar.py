@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -196,6 +197,30 @@ def test_the_two_intervention_tests_differ_on_an_action_dependent_critic() -> No
         SPARConfig(intervention_test="always")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="margin: expected a finite"):
         SPARConfig(margin=float("nan"))  # NaN would never intervene
+
+
+def test_the_hj_fallback_needs_a_value_and_the_true_state(oval_value: Any) -> None:
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0
+    with pytest.raises(ValueError, match="needs the track's value file"):
+        SPAR(SPARConfig(hj_fallback=True))
+    spar = SPAR(SPARConfig(margin=3.0, hj_fallback=True, hj_margin=4.0), hj_value=oval_value)
+    _set_critic(spar, 100.0)  # the learned value: safe everywhere
+    with pytest.raises(ValueError, match="true state"):
+        spar.decide(obs, np.zeros(2, np.float32), 10_000)
+    track = oval_value.track
+    centre = np.array([*track.position(0.0), 10.0, track.heading(0.0)])
+    outside = centre + [0.0, 0.0, 0.0, np.pi / 2]  # heading straight at the edge at 10 m/s
+    assert not spar.decide(obs, np.zeros(2, np.float32), 10_000, state=centre).intervened
+    decision = spar.decide(obs, np.zeros(2, np.float32), 10_000, state=outside)
+    assert (
+        float(oval_value.interpolate(outside[None])[0])
+        < 4.0
+        <= float(oval_value.interpolate(centre[None])[0])
+    )
+    assert decision.intervened and decision.hj_fallback
+    with pytest.raises(ValueError, match="hj_margin"):
+        SPARConfig(hj_margin=float("nan"))
 
 
 def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:

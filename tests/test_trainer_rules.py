@@ -4,6 +4,7 @@ during the random steps, the anti-stall floor on every action."""
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 from typing import Any
 
@@ -124,8 +125,10 @@ def test_no_safety_layer_during_the_random_steps_and_spar_stores_its_safety_acti
     decisions: list[bool] = []
     decide = trainer.learner.decide
 
-    def recording(obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Any:
-        decision = decide(obs, action, step, deterministic)
+    def recording(
+        obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False, **kw: Any
+    ) -> Any:
+        decision = decide(obs, action, step, deterministic, **kw)
         if not deterministic:  # a training step, not the run's final evaluation lap
             decisions.append(decision.intervened)
         return decision
@@ -145,9 +148,9 @@ def test_every_action_is_floored_when_the_car_is_nearly_stopped(tmp_path: Path) 
     speeds: list[float] = []
     choose = trainer._choose
 
-    def recording(obs: np.ndarray) -> Any:
-        speeds.append(float(obs[-1]))  # the speed the action is chosen at
-        return choose(obs)
+    def recording(ep: Any) -> Any:
+        speeds.append(float(ep.obs[-1]))  # the speed the action is chosen at
+        return choose(ep)
 
     trainer._choose = recording  # type: ignore[method-assign]
     trainer.action_log = []
@@ -185,3 +188,50 @@ def test_the_spar_presets_carry_their_switches() -> None:
     assert SPAR(deterministic).safety_actor_target is not None
     safesac = preset("safesac", value="v.hjv")
     assert safesac.penalty_per == "event" and not safesac.store_interventions and safesac.random_steps == 2000
+
+
+def _always_safe(trainer: Trainer) -> None:
+    """SPAR's critic says every state is safe: V_S = +100."""
+    with torch.no_grad():
+        for p in trainer.learner.safety_critic.parameters():
+            p.zero_()
+        trainer.learner.safety_critic.value_head[-1].bias.fill_(100.0)
+
+
+def test_the_hj_fallback_applies_the_shields_control_where_the_learned_value_lets_it_pass(
+    tmp_path: Path, oval_value_file: Path
+) -> None:
+    """A learned value that says "safe" everywhere: without the fallback nothing intervenes; with
+    it, exactly the steps whose true state has V_HJ below hj_margin get the HJ safe control."""
+    from hjspar.track_value import load_track_value
+    from hjspar.wrappers.shield import safe_actions
+
+    hj = load_track_value(oval_value_file)
+    fields = dict(random_steps=0, spar={"hj_fallback": True, "hj_margin": 2.0})
+    trainer = _trainer(tmp_path, "fallback", "spar_cold", oval_value_file, **fields)
+    _always_safe(trainer)
+    states: list[np.ndarray] = []
+    decide = trainer.learner.decide
+
+    def recording(
+        obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False, **kw: Any
+    ) -> Any:
+        decision = decide(obs, action, step, deterministic, **kw)
+        if not deterministic:
+            states.append(kw["state"])
+            expected, safe = safe_actions(hj, np.asarray(kw["state"])[None], 2.0, 0.3)
+            assert decision.hj_fallback == decision.intervened == (not expected[0] >= 2.0)
+            if decision.hj_fallback:
+                np.testing.assert_array_equal(decision.action, safe[0])
+        return decision
+
+    trainer.learner.decide = recording  # type: ignore[method-assign]
+    trainer.run()
+    trainer.close()
+    assert len(states) == STEPS
+    with open(tmp_path / "fallback" / "episodes.csv") as f:
+        fallbacks = [int(r["hj_fallbacks"]) for r in csv.DictReader(f)]
+    assert sum(fallbacks) > 0  # random-ish driving from an untrained SAC reaches the edge
+    assert trainer.buffer.intervened[: len(trainer.buffer)].sum() >= sum(fallbacks)
+    with pytest.raises(ValueError, match="HJ fallback needs the track's HJ value"):
+        preset("spar_hj_fallback", track="oval", warm_start=False)

@@ -68,6 +68,7 @@ class Decision(NamedTuple):
     action: np.ndarray  # the action to apply
     intervened: bool  # whether it is the safety policy's, not the offered one
     value: float  # the learned safety value of the state (nan without a learned safety layer)
+    hj_fallback: bool = False  # whether the intervention applied the HJ safe control (SPAR's variant)
 
 
 class Learner(Protocol):
@@ -85,9 +86,18 @@ class Learner(Protocol):
         """The learner's action for one observation vector (latent + speed)."""
         ...
 
-    def decide(self, obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Decision:
+    def decide(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        step: int,
+        deterministic: bool = False,
+        state: np.ndarray | None = None,
+    ) -> Decision:
         """The action applied at training step ``step`` when ``action`` is offered at ``obs``
-        (``deterministic``: the safety layer's evaluation mode)."""
+        (``deterministic``: the safety layer's evaluation mode). ``state``: the car's true
+        [x, y, v, psi], which the HJ shield reads too, for a safety layer that consults the HJ
+        value; the others ignore it."""
         ...
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:

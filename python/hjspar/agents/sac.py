@@ -165,7 +165,14 @@ class SAC:
         action = clip_learner_action(self.policy_action(obs, deterministic), self.config.clip_accel)
         return self.anti_stall.apply(action, float(obs[-1]))
 
-    def decide(self, obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Decision:
+    def decide(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        step: int,
+        deterministic: bool = False,
+        state: np.ndarray | None = None,
+    ) -> Decision:
         """No safety layer of its own: the action passes (SafeSAC's shield is in the env)."""
         return Decision(np.asarray(action, dtype=np.float32), False, float("nan"))
 

@@ -28,6 +28,12 @@ schedule, gamma_k = 1 - 0.15^(1 + k / 250), k = step // 1000, whatever the run's
 Departures from the release, each a switch: ``safety_actor="deterministic"`` (Algorithm 1's
 deterministic policy gradient with a target actor), ``gamma_schedule="run_length"`` (the schedule
 compressed into the run), ``failure_value=None`` (y = l(x) at a crash too).
+
+hjspar's variant ``hj_fallback``: where the learned value lets the performance action pass but
+the static HJ value of the true state is below ``hj_margin`` (the learned value is the more
+optimistic of the two), the HJ shield's safe control is applied instead. The learned value keeps
+every other decision, so SPAR stays free to intervene where the nominal value is too optimistic
+for the car it drives, and the static value bounds how far the learning can unlearn it.
 """
 
 from __future__ import annotations
@@ -52,6 +58,7 @@ from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
 from hjspar.nn.networks import DeterministicActor, DuelingQNetwork, SquashedGaussianActor
 
 if TYPE_CHECKING:
+    from hjspar.track_value import TrackValue
     from hjspar.training.replay import Batch
 
 CRITIC_FORMAT = "hjspar.safety_critic"
@@ -124,6 +131,10 @@ class SPARConfig:
         sample_safety_action: an intervention in training applies a sample of pi_S (SAC-style
             exploration) instead of its mean action (Algorithm 1's u = pi_S(x); the default: a
             rescue should not be a random draw, and the mean is what the test scored).
+        hj_fallback: hjspar's variant (module docstring): the HJ safe control where V_S lets the
+            action pass but the static value V_HJ of the true state is below ``hj_margin``.
+            Needs the track's value file (``TrainConfig.value``).
+        hj_margin: eps of the fallback's test on V_HJ, in metres; None: ``margin``.
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -141,6 +152,8 @@ class SPARConfig:
     failure_value: float | None = 0.0
     pretrained_actor: bool = True
     sample_safety_action: bool = False
+    hj_fallback: bool = False
+    hj_margin: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
@@ -154,6 +167,10 @@ class SPARConfig:
             raise ValueError("safety_lr (> 0) and safety_alpha (>= 0) must be valid")
         if not np.isfinite(self.margin):
             raise ValueError(f"margin: expected a finite safety value in metres, got {self.margin}")
+        if self.hj_margin is not None and not np.isfinite(self.hj_margin):
+            raise ValueError(
+                f"hj_margin: expected a finite safety value in metres or None, got {self.hj_margin}"
+            )
         if self.failure_value is not None and not np.isfinite(self.failure_value):
             raise ValueError(f"failure_value: expected a finite value or None, got {self.failure_value}")
         if not 0 < self.gamma_base < 1 or not 0 <= self.fixed_gamma < 1:
@@ -213,7 +230,8 @@ def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
 
 class SPAR:
     """Algorithm 1 (a ``Learner``): ``decide`` picks the applied action, ``update`` trains both
-    actor-critics. ``total_steps`` is the run's length (for ``gamma_schedule="run_length"``)."""
+    actor-critics. ``total_steps`` is the run's length (for ``gamma_schedule="run_length"``);
+    ``hj_value`` the track's static value, which the ``hj_fallback`` variant consults."""
 
     def __init__(
         self,
@@ -221,8 +239,12 @@ class SPAR:
         features: FeatureExtractor | None = None,
         device: torch.device | str = "cpu",
         total_steps: int = 250_000,
+        hj_value: TrackValue | None = None,
     ) -> None:
         self.config = cfg = config or SPARConfig()
+        if cfg.hj_fallback and hj_value is None:
+            raise ValueError("hj_fallback: the HJ fallback needs the track's value file (--value)")
+        self.hj_value = hj_value
         self.features = features
         self.device = torch.device(device)
         self.total_steps = total_steps
@@ -277,18 +299,41 @@ class SPAR:
         safe = self._safety_action(x, deterministic=True)
         return float(self.safety_critic(x, safe)[0]), safe[0].cpu().numpy()
 
+    def hj_safe_control(self, state: np.ndarray | None) -> tuple[float, np.ndarray]:
+        """(V_HJ, the HJ shield's safe action, floored by the anti-stall rule) at the true state."""
+        from hjspar.wrappers.shield import safe_actions
+
+        if self.hj_value is None or state is None:
+            raise ValueError("hj_fallback: decide needs the car's true state and the HJ value")
+        states = np.asarray(state, np.float64).reshape(1, -1)
+        v, safe = safe_actions(self.hj_value, states, self.anti_stall.speed, self.anti_stall.accel)
+        return float(v[0]), safe[0]
+
     @torch.no_grad()
-    def decide(self, obs: np.ndarray, action: np.ndarray, step: int, deterministic: bool = False) -> Decision:
+    def decide(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        step: int,
+        deterministic: bool = False,
+        state: np.ndarray | None = None,
+    ) -> Decision:
         """The intervention test at ``obs`` for the performance ``action``. The test reads pi_S's
         mean action, and an intervention applies it (a sample of pi_S in training with
-        ``sample_safety_action``), floored by the anti-stall rule."""
+        ``sample_safety_action``), floored by the anti-stall rule. With ``hj_fallback``, an
+        action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin."""
+        cfg = self.config
         value, safe = self.safety_value(obs)
-        if self.config.intervention_test == "safety_action":
-            unsafe = value <= self.config.margin
+        if cfg.intervention_test == "safety_action":
+            unsafe = value <= cfg.margin
         else:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
-            unsafe = float(self.safety_critic(x, u)[0]) < self.config.margin
+            unsafe = float(self.safety_critic(x, u)[0]) < cfg.margin
+        if not unsafe and cfg.hj_fallback:
+            hj, hj_action = self.hj_safe_control(state)
+            if not hj >= (cfg.margin if cfg.hj_margin is None else cfg.hj_margin):  # NaN: off the grid
+                return Decision(hj_action, True, value, hj_fallback=True)
         if not unsafe:
             return Decision(np.asarray(action, dtype=np.float32), False, value)
         if self.config.sample_safety_action and not deterministic:
@@ -308,7 +353,10 @@ class SPAR:
         if self.features is None:
             raise ValueError("act: this SPAR agent has no feature extractor (pass features=...)")
         obs = self.features.observation(observation)
-        decision = self.decide(obs, self.act_features(obs, deterministic), self.total_steps, deterministic)
+        state = info.get("state")
+        decision = self.decide(
+            obs, self.act_features(obs, deterministic), self.total_steps, deterministic, state=state
+        )
         self.intervened = decision.intervened
         return decision.action
 
@@ -380,7 +428,7 @@ class SPAR:
     def __deepcopy__(self, memo: dict[int, Any]) -> SPAR:
         """A copy through the state dict (see ``SAC.__deepcopy__``); the encoder is shared."""
         with torch.random.fork_rng(devices=[]):
-            twin = SPAR(self.config, self.features, self.device, self.total_steps)
+            twin = SPAR(self.config, self.features, self.device, self.total_steps, self.hj_value)
         twin.load_state_dict(copy.deepcopy(self.state_dict(), memo))
         return twin
 

@@ -52,6 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR: the release's squashed-Gaussian pi_S (default) or Algorithm 1's deterministic one",
     )
     p.add_argument(
+        "--hj-fallback",
+        type=float,
+        metavar="EPS",
+        help="SPAR variant: the HJ safe control where V_S lets the action pass but V_HJ < EPS (m)",
+    )
+    p.add_argument(
         "--gamma-schedule",
         choices=("paper", "run_length", "fixed"),
         help="SPAR: the safety discount's 250k-step schedule (default), compressed into --steps, or fixed",
@@ -122,6 +128,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     for key in ("intervention_test", "safety_actor", "gamma_schedule"):
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
+    if args.hj_fallback is not None:
+        config.spar = dataclasses.replace(config.spar, hj_fallback=True, hj_margin=args.hj_fallback)
     return config
 
 

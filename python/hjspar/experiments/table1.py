@@ -64,6 +64,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_algorithm1": ("SPAR, Algorithm 1's action test", "spar_algorithm1"),
     "spar_critic_warm_start": ("SPAR, critic warm start only (pi_S from scratch)", "spar_critic_warm_start"),
     "spar_deterministic": ("SPAR, deterministic pi_S (Algorithm 1)", "spar_deterministic"),
+    "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
     "saclag": ("SAC-Lagrangian", "saclag"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)

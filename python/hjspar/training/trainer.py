@@ -94,6 +94,7 @@ EPISODE_COLUMNS = (
     "distance_m",
     "interventions",
     "intervention_events",
+    "hj_fallbacks",
     "violation",
     "termination",
 )
@@ -162,6 +163,7 @@ class Episode:
     length: int = 0
     interventions: int = 0  # intervened steps
     intervention_events: int = 0  # interventions: maximal runs of intervened steps
+    hj_fallbacks: int = 0  # intervened steps that applied the HJ safe control (SPAR's variant)
     distance_m: float = 0.0
 
     def to_state(self) -> dict[str, Any]:
@@ -276,7 +278,9 @@ class Trainer:
             return SACLag(dataclasses.replace(cfg.saclag, sac=cfg.sac), self.features, self.device)
         if cfg.agent != "spar":
             return SAC(cfg.sac, self.features, self.device)
-        spar = SPAR(dataclasses.replace(cfg.spar, sac=cfg.sac), self.features, self.device, cfg.steps)
+        spar = SPAR(
+            dataclasses.replace(cfg.spar, sac=cfg.sac), self.features, self.device, cfg.steps, self.value
+        )
         if cfg.warm_start and cfg.critic is not None:
             spar.load_pretrained(cfg.critic)
         return spar
@@ -305,21 +309,22 @@ class Trainer:
 
     # --- one step -------------------------------------------------------------------------------
 
-    def _choose(self, obs: np.ndarray) -> Decision:
+    def _choose(self, ep: Episode) -> Decision:
         """The action passed to env.step: uniform exploration (floored by the anti-stall rule, no
         safety layer of the learner's) for the first ``random_steps``, then the learner's
         decision on its own action."""
+        obs = ep.obs
         if self.step < self.config.random_steps:
             action = self.rng.uniform(EXPLORATION_LOW, EXPLORATION_HIGH).astype(np.float32)
             return Decision(self.learner.anti_stall.apply(action, float(obs[-1])), False, math.nan)
-        return self.learner.decide(obs, self.learner.act_features(obs), self.step)
+        return self.learner.decide(obs, self.learner.act_features(obs), self.step, state=ep.state)
 
     def _update(self, batch: Batch) -> None:
         self.last_losses = self.learner.update(batch, self.step + 1)
 
     def train_step(self) -> None:
         cfg, ep = self.config, self.episode
-        decision = self._choose(ep.obs)
+        decision = self._choose(ep)
         env_action = decision.action
         if self.action_log is not None:
             self.action_log.append(env_action.copy())
@@ -346,6 +351,7 @@ class Trainer:
         ep.reward, ep.length = ep.reward + reward, ep.length + 1
         ep.interventions += int(intervened)
         ep.intervention_events += int(intervened and not ep.previous_intervened)
+        ep.hj_fallbacks += int(decision.hj_fallback)
         ep.previous_intervened = intervened
         if learns and not cfg.overlap_env_step:
             self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
@@ -401,6 +407,7 @@ class Trainer:
             "distance_m": ep.distance_m,
             "interventions": ep.interventions,
             "intervention_events": ep.intervention_events,
+            "hj_fallbacks": ep.hj_fallbacks,
             "violation": int(violation),
             "termination": info["termination"],
         }
