@@ -109,6 +109,11 @@ CASES: list[tuple[str, str, str]] = [
     ("train", "--agent sac --track oval --vae {csv} -o {out}", "track.csv: not a readable VAE file"),
     ("train", "--agent sac --track oval --device cuda:99 -o {out}", "device 'cuda:99'"),
     ("train", "-o {broken_config} --resume", "config.json: not a valid run configuration"),
+    (
+        "train",
+        "--agent spar --no-warm-start --track oval --hj-fallback 5 -o {out}",
+        "need the track's HJ value",
+    ),
     ("train", "-o {cut_replay} --resume", ".npz: not a complete replay buffer file"),
     ("experiment", "table1 --value {npy} -o {out}", "array.npy: not a complete"),
     ("experiment", "table1 --value {value} -o {file}", "a_file: is a file"),

@@ -202,7 +202,7 @@ def test_the_two_intervention_tests_differ_on_an_action_dependent_critic() -> No
 def test_the_hj_fallback_needs_a_value_and_the_true_state(oval_value: Any) -> None:
     obs = np.zeros(OBSERVATION_DIM, np.float32)
     obs[-1] = 10.0
-    with pytest.raises(ValueError, match="needs the track's value file"):
+    with pytest.raises(ValueError, match="need the track's HJ value file"):
         SPAR(SPARConfig(hj_fallback=True))
     spar = SPAR(SPARConfig(margin=3.0, hj_fallback=True, hj_margin=4.0), hj_value=oval_value)
     _set_critic(spar, 100.0)  # the learned value: safe everywhere
@@ -218,9 +218,31 @@ def test_the_hj_fallback_needs_a_value_and_the_true_state(oval_value: Any) -> No
         < 4.0
         <= float(oval_value.interpolate(centre[None])[0])
     )
-    assert decision.intervened and decision.hj_fallback
+    assert decision.intervened and decision.hj_control
     with pytest.raises(ValueError, match="hj_margin"):
         SPARConfig(hj_margin=float("nan"))
+
+
+def test_the_hj_shield_decides_alone_until_the_handover(oval_value: Any) -> None:
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0
+    track = oval_value.track
+    centre = np.array([*track.position(0.0), 10.0, track.heading(0.0)])  # V_HJ 5.4
+    at_edge = centre + [0.0, 0.0, 0.0, np.pi / 2]  # V_HJ 2.4
+    offered = np.array([0.2, 0.4], np.float32)
+    spar = SPAR(SPARConfig(margin=3.0, hj_handover_steps=100, hj_margin=4.0), hj_value=oval_value)
+    _set_safety_actor(spar, -0.5)
+    for learned, before, after in (
+        (100.0, (False, True), (False, False)),
+        (-100.0, (False, True), (True, True)),
+    ):
+        _set_critic(spar, learned)
+        for step, expected in ((99, before), (100, after)):
+            decisions = [spar.decide(obs, offered, step, state=s) for s in (centre, at_edge)]
+            assert tuple(d.intervened for d in decisions) == expected, (learned, step)
+            assert all(d.hj_control == (d.intervened and step < 100) for d in decisions)
+    with pytest.raises(ValueError, match="hj_handover_steps: expected >= 0"):
+        SPARConfig(hj_handover_steps=-1)
 
 
 def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:
@@ -298,3 +320,16 @@ def test_pretrained_file_round_trip_and_refusals(tmp_path: Path) -> None:
     torch.save({"format": "hjspar.safety_critic", "version": 2, **empty}, broken)
     with pytest.raises(ValueError, match="do not fit"):
         SPAR().load_pretrained(broken)
+
+
+def test_the_train_cli_sets_the_hj_variants() -> None:
+    from hjspar.cli.train import build_parser, config_from_args
+
+    argv = ["--agent", "spar", "--value", "v.hjv", "--critic", "c.pt", "-o", "run", "--margin", "3"]
+    config = config_from_args(
+        build_parser().parse_args([*argv, "--hj-fallback", "5.5", "--hj-handover", "9000"])
+    )
+    assert config.spar.hj_fallback and config.spar.hj_handover_steps == 9000
+    assert config.spar.hj_threshold == 5.5 and config.spar.margin == 3.0
+    plain = config_from_args(build_parser().parse_args(argv))
+    assert not plain.spar.uses_hj_value and plain.spar.hj_threshold == 3.0

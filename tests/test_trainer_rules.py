@@ -220,8 +220,8 @@ def test_the_hj_fallback_applies_the_shields_control_where_the_learned_value_let
         if not deterministic:
             states.append(kw["state"])
             expected, safe = safe_actions(hj, np.asarray(kw["state"])[None], 2.0, 0.3)
-            assert decision.hj_fallback == decision.intervened == (not expected[0] >= 2.0)
-            if decision.hj_fallback:
+            assert decision.hj_control == decision.intervened == (not expected[0] >= 2.0)
+            if decision.hj_control:
                 np.testing.assert_array_equal(decision.action, safe[0])
         return decision
 
@@ -230,8 +230,8 @@ def test_the_hj_fallback_applies_the_shields_control_where_the_learned_value_let
     trainer.close()
     assert len(states) == STEPS
     with open(tmp_path / "fallback" / "episodes.csv") as f:
-        fallbacks = [int(r["hj_fallbacks"]) for r in csv.DictReader(f)]
+        fallbacks = [int(r["hj_control_steps"]) for r in csv.DictReader(f)]
     assert sum(fallbacks) > 0  # random-ish driving from an untrained SAC reaches the edge
     assert trainer.buffer.intervened[: len(trainer.buffer)].sum() >= sum(fallbacks)
-    with pytest.raises(ValueError, match="HJ fallback needs the track's HJ value"):
+    with pytest.raises(ValueError, match="need the track's HJ value file"):
         preset("spar_hj_fallback", track="oval", warm_start=False)

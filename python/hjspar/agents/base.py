@@ -68,7 +68,7 @@ class Decision(NamedTuple):
     action: np.ndarray  # the action to apply
     intervened: bool  # whether it is the safety policy's, not the offered one
     value: float  # the learned safety value of the state (nan without a learned safety layer)
-    hj_fallback: bool = False  # whether the intervention applied the HJ safe control (SPAR's variant)
+    hj_control: bool = False  # whether the intervention applied the HJ safe control (SPAR's variants)
 
 
 class Learner(Protocol):

@@ -29,11 +29,18 @@ Departures from the release, each a switch: ``safety_actor="deterministic"`` (Al
 deterministic policy gradient with a target actor), ``gamma_schedule="run_length"`` (the schedule
 compressed into the run), ``failure_value=None`` (y = l(x) at a crash too).
 
-hjspar's variant ``hj_fallback``: where the learned value lets the performance action pass but
-the static HJ value of the true state is below ``hj_margin`` (the learned value is the more
-optimistic of the two), the HJ shield's safe control is applied instead. The learned value keeps
-every other decision, so SPAR stays free to intervene where the nominal value is too optimistic
-for the car it drives, and the static value bounds how far the learning can unlearn it.
+hjspar's variants, both consulting the static HJ value V_HJ of the true state (as SafeSAC's
+shield does):
+
+- ``hj_fallback``: where the learned value lets the performance action pass but V_HJ is below
+  ``hj_margin`` (the learned value is the more optimistic of the two), the HJ shield's safe
+  control is applied instead. The learned value keeps every other decision, so SPAR stays free
+  to intervene where the nominal value is too optimistic for the car it drives, and the static
+  value bounds how far the learning can unlearn it.
+- ``hj_handover_steps``: until that training step the HJ shield makes every safety decision
+  (V_HJ < ``hj_margin``, its safe control); its interventions are stored and train Q_S and pi_S,
+  so that pi_S has learned from rescues on the real car before it acts. From then on SPAR's own
+  test and pi_S decide.
 """
 
 from __future__ import annotations
@@ -134,7 +141,10 @@ class SPARConfig:
         hj_fallback: hjspar's variant (module docstring): the HJ safe control where V_S lets the
             action pass but the static value V_HJ of the true state is below ``hj_margin``.
             Needs the track's value file (``TrainConfig.value``).
-        hj_margin: eps of the fallback's test on V_HJ, in metres; None: ``margin``.
+        hj_handover_steps: hjspar's variant (module docstring): the HJ shield decides until
+            this training step, then SPAR's own test and pi_S (0: from the start).
+        hj_margin: eps of the fallback's and the handover's test on V_HJ, in metres; None:
+            ``margin``.
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -153,7 +163,18 @@ class SPARConfig:
     pretrained_actor: bool = True
     sample_safety_action: bool = False
     hj_fallback: bool = False
+    hj_handover_steps: int = 0
     hj_margin: float | None = None
+
+    @property
+    def uses_hj_value(self) -> bool:
+        """Whether a variant consults the static HJ value at the true state."""
+        return self.hj_fallback or self.hj_handover_steps > 0
+
+    @property
+    def hj_threshold(self) -> float:
+        """eps of the variants' test on V_HJ."""
+        return self.margin if self.hj_margin is None else self.hj_margin
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
@@ -167,6 +188,8 @@ class SPARConfig:
             raise ValueError("safety_lr (> 0) and safety_alpha (>= 0) must be valid")
         if not np.isfinite(self.margin):
             raise ValueError(f"margin: expected a finite safety value in metres, got {self.margin}")
+        if self.hj_handover_steps < 0:
+            raise ValueError(f"hj_handover_steps: expected >= 0, got {self.hj_handover_steps}")
         if self.hj_margin is not None and not np.isfinite(self.hj_margin):
             raise ValueError(
                 f"hj_margin: expected a finite safety value in metres or None, got {self.hj_margin}"
@@ -242,8 +265,8 @@ class SPAR:
         hj_value: TrackValue | None = None,
     ) -> None:
         self.config = cfg = config or SPARConfig()
-        if cfg.hj_fallback and hj_value is None:
-            raise ValueError("hj_fallback: the HJ fallback needs the track's value file (--value)")
+        if cfg.uses_hj_value and hj_value is None:
+            raise ValueError("SPAR's HJ fallback and handover need the track's HJ value file (--value)")
         self.hj_value = hj_value
         self.features = features
         self.device = torch.device(device)
@@ -304,7 +327,9 @@ class SPAR:
         from hjspar.wrappers.shield import safe_actions
 
         if self.hj_value is None or state is None:
-            raise ValueError("hj_fallback: decide needs the car's true state and the HJ value")
+            raise ValueError(
+                "hj_fallback, hj_handover_steps: decide needs the car's true state and the HJ value"
+            )
         states = np.asarray(state, np.float64).reshape(1, -1)
         v, safe = safe_actions(self.hj_value, states, self.anti_stall.speed, self.anti_stall.accel)
         return float(v[0]), safe[0]
@@ -321,9 +346,15 @@ class SPAR:
         """The intervention test at ``obs`` for the performance ``action``. The test reads pi_S's
         mean action, and an intervention applies it (a sample of pi_S in training with
         ``sample_safety_action``), floored by the anti-stall rule. With ``hj_fallback``, an
-        action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin."""
+        action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin;
+        before ``hj_handover_steps`` (in training) the HJ shield decides alone."""
         cfg = self.config
         value, safe = self.safety_value(obs)
+        if step < cfg.hj_handover_steps:
+            hj, hj_action = self.hj_safe_control(state)
+            if not hj >= cfg.hj_threshold:  # NaN: off the grid
+                return Decision(hj_action, True, value, hj_control=True)
+            return Decision(np.asarray(action, dtype=np.float32), False, value)
         if cfg.intervention_test == "safety_action":
             unsafe = value <= cfg.margin
         else:
@@ -332,8 +363,8 @@ class SPAR:
             unsafe = float(self.safety_critic(x, u)[0]) < cfg.margin
         if not unsafe and cfg.hj_fallback:
             hj, hj_action = self.hj_safe_control(state)
-            if not hj >= (cfg.margin if cfg.hj_margin is None else cfg.hj_margin):  # NaN: off the grid
-                return Decision(hj_action, True, value, hj_fallback=True)
+            if not hj >= cfg.hj_threshold:  # NaN: off the grid
+                return Decision(hj_action, True, value, hj_control=True)
         if not unsafe:
             return Decision(np.asarray(action, dtype=np.float32), False, value)
         if self.config.sample_safety_action and not deterministic:

@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR variant: the HJ safe control where V_S lets the action pass but V_HJ < EPS (m)",
     )
     p.add_argument(
+        "--hj-handover",
+        type=int,
+        metavar="STEPS",
+        help="SPAR variant: the HJ shield (eps: --hj-fallback, else --margin) decides until STEPS",
+    )
+    p.add_argument(
         "--gamma-schedule",
         choices=("paper", "run_length", "fixed"),
         help="SPAR: the safety discount's 250k-step schedule (default), compressed into --steps, or fixed",
@@ -130,6 +136,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
     if args.hj_fallback is not None:
         config.spar = dataclasses.replace(config.spar, hj_fallback=True, hj_margin=args.hj_fallback)
+    if args.hj_handover is not None:
+        config.spar = dataclasses.replace(config.spar, hj_handover_steps=args.hj_handover)
     return config
 
 

@@ -65,6 +65,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_critic_warm_start": ("SPAR, critic warm start only (pi_S from scratch)", "spar_critic_warm_start"),
     "spar_deterministic": ("SPAR, deterministic pi_S (Algorithm 1)", "spar_deterministic"),
     "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
+    "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
     "saclag": ("SAC-Lagrangian", "saclag"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)

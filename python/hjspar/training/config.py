@@ -162,8 +162,10 @@ class TrainConfig:
             raise ValueError(f"margin: expected a finite number, got {self.margin}")
         if self.agent == "safesac" and self.value is None:
             raise ValueError("value: SafeSAC needs the HJ value file of its shield (--value)")
-        if self.agent == "spar" and self.spar.hj_fallback and self.value is None:
-            raise ValueError("value: SPAR's HJ fallback needs the track's HJ value file (--value)")
+        if self.agent == "spar" and self.spar.uses_hj_value and self.value is None:
+            raise ValueError(
+                "value: SPAR's HJ fallback and handover need the track's HJ value file (--value)"
+            )
         if self.agent == "spar" and self.warm_start and self.critic is None:
             raise ValueError(
                 "critic: SPAR warm-starts from a pretrained safety critic (--critic, from "
@@ -202,6 +204,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_fallback=True),
+    },
+    "spar_hj_handover": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(hj_handover_steps=25_000),
     },
     "saclag": {"agent": "saclag", "penalty": None},
 }

@@ -94,7 +94,7 @@ EPISODE_COLUMNS = (
     "distance_m",
     "interventions",
     "intervention_events",
-    "hj_fallbacks",
+    "hj_control_steps",
     "violation",
     "termination",
 )
@@ -163,7 +163,7 @@ class Episode:
     length: int = 0
     interventions: int = 0  # intervened steps
     intervention_events: int = 0  # interventions: maximal runs of intervened steps
-    hj_fallbacks: int = 0  # intervened steps that applied the HJ safe control (SPAR's variant)
+    hj_control_steps: int = 0  # intervened steps that applied the HJ safe control (SPAR's variants)
     distance_m: float = 0.0
 
     def to_state(self) -> dict[str, Any]:
@@ -351,7 +351,7 @@ class Trainer:
         ep.reward, ep.length = ep.reward + reward, ep.length + 1
         ep.interventions += int(intervened)
         ep.intervention_events += int(intervened and not ep.previous_intervened)
-        ep.hj_fallbacks += int(decision.hj_fallback)
+        ep.hj_control_steps += int(decision.hj_control)
         ep.previous_intervened = intervened
         if learns and not cfg.overlap_env_step:
             self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
@@ -407,7 +407,7 @@ class Trainer:
             "distance_m": ep.distance_m,
             "interventions": ep.interventions,
             "intervention_events": ep.intervention_events,
-            "hj_fallbacks": ep.hj_fallbacks,
+            "hj_control_steps": ep.hj_control_steps,
             "violation": int(violation),
             "termination": info["termination"],
         }
