@@ -139,6 +139,37 @@ def test_a_resume_refuses_a_changed_input_file(tmp_path: Path, oval_value_file: 
         Trainer(_config(value=str(value)), rundir, resume=True, progress=False)
 
 
+def test_a_resume_refuses_changed_training_code(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from hjspar.training import checkpoint, trainer
+
+    rundir = tmp_path / "run"
+    _finished_run(rundir)
+    recorded = json.loads((rundir / "inputs.json").read_text())
+    assert recorded["training_code"] == checkpoint.training_code()  # the files this test runs
+    Trainer(_config(), rundir, resume=True, progress=False).close()  # the same code: fine
+    edited = {"sha256": "0" * 64, "files": recorded["training_code"]["files"]}
+    monkeypatch.setattr(trainer, "training_code", lambda: edited)  # as after an edit of agents/spar.py
+    with pytest.raises(ValueError, match="inputs.json: the training code changed since the run started"):
+        Trainer(_config(), rundir, resume=True, progress=False)
+    del recorded["training_code"]  # a run recorded before the code was: nothing to compare
+    (rundir / "inputs.json").write_text(json.dumps(recorded))
+    Trainer(_config(), rundir, resume=True, progress=False).close()
+
+
+def test_the_training_code_digest_covers_the_learners_and_the_core(monkeypatch: pytest.MonkeyPatch) -> None:
+    from hjspar.training import checkpoint
+
+    code = checkpoint.training_code()
+    assert len(code["sha256"]) == 64 and checkpoint.training_code() == code  # stable
+    package = Path(checkpoint.__file__).resolve().parent.parent
+    assert sorted(package.glob("_core*.so")) or sorted(package.glob("_core*.pyd"))
+    without_agents = tuple(d for d in checkpoint.TRAINING_CODE if d != "agents")
+    monkeypatch.setattr(checkpoint, "TRAINING_CODE", without_agents)
+    fewer = checkpoint.training_code()
+    assert fewer["sha256"] != code["sha256"]
+    assert int(code["files"]) - int(fewer["files"]) == len(list((package / "agents").glob("*.py")))
+
+
 def test_a_run_shorter_than_the_eval_interval_still_ends_evaluated(tmp_path: Path) -> None:
     _finished_run(tmp_path / "run")  # 20 steps, eval_interval 100
     rows = (tmp_path / "run" / "eval.csv").read_text().splitlines()

@@ -14,8 +14,9 @@ floats by their shortest exact repr, so every value loads back bit for bit and a
 continues exactly.
 
 The run directory itself: ``inputs.json`` records the SHA-256 of the value, VAE and critic files
-a run started with (a resume refuses a changed one), and ``.lock`` is held (``flock``) by the one
-process writing the run.
+a run started with and of the training code it runs (``training_code``); a resume refuses a
+changed file or changed code, so that one run never mixes two versions of the algorithm. ``.lock``
+is held (``flock``) by the one process writing the run.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ __all__ = [
     "input_hashes",
     "read_checkpoint",
     "record_inputs",
+    "training_code",
     "to_json",
     "write_checkpoint",
 ]
@@ -210,6 +212,37 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+# What a training run executes: the learners, networks, loop, envs, shield, track and value code
+# and the compiled core. The CLIs, experiments' reports and pretraining do not change a run.
+TRAINING_CODE = ("agents", "nn", "training", "envs", "wrappers", "data", "tracks")
+TRAINING_MODULES = (
+    "track.py",
+    "track_value.py",
+    "metrics.py",
+    "value.py",
+    "grid.py",
+    "vehicle.py",
+    "_npy.py",
+)
+
+
+def training_code() -> dict[str, str]:
+    """{"sha256", "files"}: one digest over the training code's files (names and contents) of the
+    installed package, its compiled ``_core`` included."""
+    package = Path(__file__).resolve().parent.parent
+    files = [p for d in TRAINING_CODE for p in (package / d).rglob("*") if p.suffix in (".py", ".csv")]
+    files += (
+        [package / m for m in TRAINING_MODULES]
+        + sorted(package.glob("_core*.so"))
+        + sorted(package.glob("_core*.pyd"))
+    )
+    digest = hashlib.sha256()
+    for path in sorted(set(files)):
+        digest.update(str(path.relative_to(package)).encode() + b"\0")
+        digest.update(bytes.fromhex(_sha256(path)))
+    return {"sha256": digest.hexdigest(), "files": str(len(set(files)))}
+
+
 def input_hashes(config: Any) -> dict[str, dict[str, str]]:
     """{field: {"path", "sha256"}} of the input files a configuration names (value, vae, critic)."""
     hashes = {}
@@ -236,6 +269,17 @@ def check_inputs(rundir: Path, hashes: Mapping[str, Mapping[str, str]]) -> None:
         raise ValueError(f"{path}: not readable ({err})") from err
     if not isinstance(recorded, dict):
         raise ValueError(f"{path}: expected a JSON object of input files")
+    code_before, code_now = recorded.get("training_code"), hashes.get("training_code")
+    if (
+        isinstance(code_before, dict)
+        and code_now is not None
+        and code_before.get("sha256") != code_now["sha256"]
+    ):
+        raise ValueError(
+            f"{path}: the training code changed since the run started (sha256 "
+            f"{str(code_before.get('sha256'))[:12]}... recorded, {code_now['sha256'][:12]}... now); "
+            "resume it with the code it started with, or start a new run"
+        )
     for field in INPUT_FIELDS:
         before, now = recorded.get(field), hashes.get(field)
         if before is None and now is None:

@@ -11,8 +11,8 @@ the run, one deterministic lap from the start line on a separate env
 (``hjspar.experiments.evaluation.evaluation_lap``) goes to RUNDIR/eval.csv. Interventions are
 counted per step and per event (a maximal run of intervened steps).
 
-RUNDIR holds ``config.json``, ``inputs.json`` (the hashes of the value, VAE and critic files),
-``eval.csv``, ``episodes.csv``, TensorBoard events and ``checkpoint/`` (networks, optimisers,
+RUNDIR holds ``config.json``, ``inputs.json`` (the hashes of the value, VAE and critic files and
+of the training code), ``eval.csv``, ``episodes.csv``, TensorBoard events and ``checkpoint/`` (networks, optimisers,
 replay buffer, RNG states and the current episode; ``training/checkpoint.py``: nothing in it is
 unpickled). The simulator's state cannot be set directly, so a checkpoint keeps the current
 episode's reset RNG state and actions; resuming replays them (the simulator is deterministic) and
@@ -54,6 +54,7 @@ from hjspar.training.checkpoint import (
     input_hashes,
     read_checkpoint,
     record_inputs,
+    training_code,
     write_checkpoint,
 )
 from hjspar.training.config import TrainConfig
@@ -201,7 +202,7 @@ class Trainer:
         """Checks the input files against the run's record (a resume), loads them, builds the envs
         and the learner's state."""
         config = self.config
-        self.inputs = input_hashes(config)
+        self.inputs = input_hashes(config) | {"training_code": training_code()}
         if resume:
             check_inputs(self.rundir, self.inputs)
         torch.set_num_threads(config.torch_threads)
