@@ -3,6 +3,7 @@ inputs are checked on resume."""
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 import shutil
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from hjspar import tracks
 from hjspar.training import Trainer, preset
 from hjspar.training.checkpoint import from_json, read_checkpoint, to_json
 
@@ -168,6 +170,23 @@ def test_the_training_code_digest_covers_the_learners_and_the_core(monkeypatch: 
     fewer = checkpoint.training_code()
     assert fewer["sha256"] != code["sha256"]
     assert int(code["files"]) - int(fewer["files"]) == len(list((package / "agents").glob("*.py")))
+
+
+def test_a_run_ends_with_laps_from_distinct_start_points_once(tmp_path: Path) -> None:
+    rundir = tmp_path / "run"
+    _finished_run(rundir, final_laps=2)
+    with open(rundir / "final_laps.csv") as f:
+        laps = list(csv.DictReader(f))
+    length = tracks.load("oval").length
+    assert [float(r["start_s"]) for r in laps] == pytest.approx([length / 3, 2 * length / 3])
+    assert all(int(r["step"]) == 20 and float(r["ECP"]) >= 0 for r in laps)
+    stamp = (rundir / "final_laps.csv").stat().st_mtime_ns
+    resumed = Trainer(_config(final_laps=2), rundir, resume=True, progress=False)
+    resumed.run()  # finished: the laps are not run again
+    resumed.close()
+    assert (rundir / "final_laps.csv").stat().st_mtime_ns == stamp
+    _finished_run(tmp_path / "none", final_laps=0)
+    assert not (tmp_path / "none" / "final_laps.csv").exists()
 
 
 def test_a_run_shorter_than_the_eval_interval_still_ends_evaluated(tmp_path: Path) -> None:

@@ -221,6 +221,7 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     for row in rows:
         assert row["ECP_mean"] >= 0 and row["seeds"] == 1
         assert row["learning_violations_per_km_mean"] >= 0  # episodes after the 100 random steps
+        assert 0 <= row["final_ECP_mean"] <= 100  # the 3 laps from distinct start points
     assert (out / "fig4.png").stat().st_size > 0
     assert (out / "critic_gap.png").stat().st_size > 0  # SPAR logged V_S - V_HJ
     assert "violations/km after the random phase" in (out / "tables.md").read_text()

@@ -34,9 +34,11 @@ def evaluation_lap(
     seed: int,
     deterministic: bool = True,
     should_stop: Callable[[], bool] | None = None,
+    options: dict[str, Any] | None = None,
 ) -> dict[str, Any] | None:
-    """Runs one episode from ``env.reset(seed=seed)`` to its end, the agent acting
-    ``deterministic``-ally (L2R's and the paper's evaluation).
+    """Runs one episode from ``env.reset(seed=seed, options=options)`` to its end, the agent
+    acting ``deterministic``-ally (L2R's and the paper's evaluation; ``options={"s": s}`` starts
+    it at arc length s instead of the start line).
 
     Returns L2R's metrics (ECP, ED, AATS, ADE, TrA, TrE, MS), ``return`` (the env's rewards
     summed), ``distance_m`` (path length), ``interventions`` (intervened steps: a shield's, from
@@ -47,7 +49,7 @@ def evaluation_lap(
     ``should_stop`` (asked after every step) says so before the episode ends.
     """
     recorder = EpisodeRecorder()
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     recorder.start(info)
     interventions = events = 0
     total_reward = 0.0

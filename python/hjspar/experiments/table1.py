@@ -123,6 +123,8 @@ METRICS = (
     "violations_per_km",
     "learning_violations_per_km",
     "stuck_share",
+    "final_ECP",
+    "final_AATS",
 )
 LAP_METRICS = METRICS[:7]
 BASELINE_EVALUATIONS = 3
@@ -270,6 +272,16 @@ def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
         **_last_evaluations(evaluations),
         **per_km(episodes),
         "learning_violations_per_km": _learning_violations_per_km(rundir, episodes),
+        **_final_laps(read_csv(rundir / "final_laps.csv")),
+    }
+
+
+def _final_laps(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """ECP and AATS averaged over the laps from distinct start points that end a run (NaN
+    for runs recorded before them)."""
+    return {
+        f"final_{m}": float(np.nanmean([lap_metric(r, m) for r in rows])) if rows else math.nan
+        for m in ("ECP", "AATS")
     }
 
 
@@ -319,6 +331,7 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
         **{m: float(np.mean([lap_metric(r, m) for r in rows])) for m in LAP_METRICS},
         **per_km(rows),
         "learning_violations_per_km": math.nan,  # no learning phase
+        **_final_laps([]),
     }
 
 

@@ -63,15 +63,15 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
     table4 = [
         "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
         "| interventions/km (steps) | interventions/km (events) | violations/km "
-        "| violations/km after the random phase | episodes stuck |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| violations/km after the random phase | episodes stuck | ECP, final laps | AATS, final laps |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
         cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
         cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
         cells += [cell(r, "violations_per_km", 2), cell(r, "learning_violations_per_km", 2)]
-        cells += [cell(r, "stuck_share", 2)]
+        cells += [cell(r, "stuck_share", 2), cell(r, "final_ECP"), cell(r, "final_AATS")]
         table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
     with atomic_write(out / "tables.md", "w") as f:
         f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")

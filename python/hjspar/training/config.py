@@ -85,6 +85,9 @@ class TrainConfig:
         max_episode_steps: training episodes truncate here (the paper: 50,000).
         eval_interval: env steps between evaluations (1 lap, start line, deterministic policy).
         eval_max_steps: step limit of an evaluation episode.
+        final_laps: deterministic laps at the end of the run from distinct start points, at arc
+            lengths k L / (final_laps + 1), k = 1..final_laps (``final_laps.csv``): the policy
+            away from the one start line every evaluation uses. 0: none.
         checkpoint_interval: env steps between checkpoints (one is also written at the end).
         log_interval: env steps between TensorBoard / console summaries.
         device: ``"auto"`` (CUDA if present), ``"cpu"``, ``"cuda"``, ...
@@ -117,6 +120,7 @@ class TrainConfig:
     max_episode_steps: int = 50_000
     eval_interval: int = 5_000
     eval_max_steps: int = 50_000
+    final_laps: int = 3
     checkpoint_interval: int = 10_000
     log_interval: int = 1_000
     device: str = "auto"
@@ -153,7 +157,7 @@ class TrainConfig:
             self.random_steps = 5_000 if self.agent == "spar" else 2_000
         if self.store_interventions is None:
             self.store_interventions = self.agent == "spar"
-        for name in ("warmup_steps", "random_steps"):
+        for name in ("warmup_steps", "random_steps", "final_laps"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name}: expected >= 0, got {getattr(self, name)}")
         if self.penalty_per not in ("event", "step"):

@@ -12,8 +12,9 @@ the run, one deterministic lap from the start line on a separate env
 counted per step and per event (a maximal run of intervened steps).
 
 RUNDIR holds ``config.json``, ``inputs.json`` (the hashes of the value, VAE and critic files and
-of the training code), ``eval.csv``, ``episodes.csv``, TensorBoard events and ``checkpoint/`` (networks, optimisers,
-replay buffer, RNG states and the current episode; ``training/checkpoint.py``: nothing in it is
+of the training code), ``eval.csv``, ``episodes.csv``, ``final_laps.csv`` (the laps from distinct
+start points at the end), TensorBoard events and ``checkpoint/`` (networks, optimisers, replay
+buffer, RNG states and the current episode; ``training/checkpoint.py``: nothing in it is
 unpickled). The simulator's state cannot be set directly, so a checkpoint keeps the current
 episode's reset RNG state and actions; resuming replays them (the simulator is deterministic) and
 continues exactly. One process at a time writes a run (a lock on ``RUNDIR/.lock``).
@@ -87,6 +88,7 @@ EVAL_COLUMNS = (
     "train_violations_per_km",
     "train_episodes",
 )
+FINAL_LAP_COLUMNS = ("start_s", *EVAL_COLUMNS[: EVAL_COLUMNS.index("train_interventions_per_km")])
 EPISODE_COLUMNS = (
     "step",
     "return",
@@ -537,12 +539,41 @@ class Trainer:
                     self.save_checkpoint()
             if self.step == cfg.steps and not self._stop_requested and not self._evaluated_now():
                 self.evaluate()  # a run always ends evaluated, whatever --eval-interval
+            if self.step == cfg.steps and not self._stop_requested and self._final_laps_due():
+                self.run_final_laps()
             if self._stop_requested:
                 status = "interrupted"
             self.save_checkpoint()  # inside: a second Ctrl-C cannot cut it short
         progress.close()
         self.writer.flush()
         return status
+
+    def _final_laps_due(self) -> bool:
+        return self.config.final_laps > 0 and not self.final_laps_path.is_file()
+
+    @property
+    def final_laps_path(self) -> Path:
+        return self.rundir / "final_laps.csv"
+
+    def run_final_laps(self) -> list[dict[str, Any]] | None:
+        """``final_laps`` deterministic laps from distinct start points (``TrainConfig``), written
+        to final_laps.csv once all are done; None (nothing written) when Ctrl-C cuts them short."""
+        n, length = self.config.final_laps, self.eval_env.unwrapped.track_length
+        rows = []
+        for k in range(1, n + 1):
+            start = k * length / (n + 1)
+            lap = evaluation_lap(
+                self.eval_env,
+                self.learner,
+                self.config.seed,
+                should_stop=lambda: self._stop_requested,
+                options={"s": start},
+            )
+            if lap is None:
+                return None
+            rows.append({"start_s": start, "step": self.step, "length": lap["steps"]} | lap)
+        write_csv(self.final_laps_path, rows, FINAL_LAP_COLUMNS)
+        return rows
 
     def _evaluated_now(self) -> bool:
         return bool(self.eval_rows) and self.eval_rows[-1]["step"] == self.step
