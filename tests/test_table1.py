@@ -224,4 +224,9 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
         assert 0 <= row["final_ECP_mean"] <= 100  # the 3 laps from distinct start points
     assert (out / "fig4.png").stat().st_size > 0
     assert (out / "critic_gap.png").stat().st_size > 0  # SPAR logged V_S - V_HJ
-    assert "violations/km after the random phase" in (out / "tables.md").read_text()
+    tables = (out / "tables.md").read_text()
+    assert "violations/km after the random phase" in tables and "## Differences" in tables
+    with open(out / "differences.csv") as f:
+        compared = list(csv.DictReader(f))
+    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 4
+    assert all(r["seeds"] == "1" for r in compared)

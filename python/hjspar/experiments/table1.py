@@ -125,6 +125,8 @@ METRICS = (
     "stuck_share",
     "final_ECP",
     "final_AATS",
+    "ECP_all",
+    "AATS_all",
 )
 LAP_METRICS = METRICS[:7]
 BASELINE_EVALUATIONS = 3
@@ -273,7 +275,14 @@ def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
         **per_km(episodes),
         "learning_violations_per_km": _learning_violations_per_km(rundir, episodes),
         **_final_laps(read_csv(rundir / "final_laps.csv")),
+        **{f"{m}_all": _mean_of(evaluations, m) for m in ("ECP", "AATS")},
     }
+
+
+def _mean_of(rows: Sequence[dict[str, Any]], metric: str) -> float:
+    """The mean of a lap metric over all of a run's evaluations (the paper appears to average
+    its Table 1 over the whole run)."""
+    return float(np.nanmean([lap_metric(r, metric) for r in rows])) if rows else math.nan
 
 
 def _final_laps(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
@@ -332,6 +341,7 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
         **per_km(rows),
         "learning_violations_per_km": math.nan,  # no learning phase
         **_final_laps([]),
+        **{f"{m}_all": _mean_of(rows, m) for m in ("ECP", "AATS")},
     }
 
 
@@ -422,8 +432,9 @@ def run_table1(
         results = {job: finished_result(job, out) for job in jobs}
     else:
         results = _run_jobs(config, out, jobs, workers, ray_address, progress)
-    rows = report.summarise(config, [results[j] for j in jobs])
-    report.write_tables(rows, out)
+    finished = [results[j] for j in jobs]
+    rows = report.summarise(config, finished)
+    report.write_tables(rows, out, report.differences(config, finished))
     report.plot_figures(config, out)
     return rows
 

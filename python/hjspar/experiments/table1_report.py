@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hjspar._atomic import atomic_write
+from hjspar.experiments.statistics import bootstrap_difference_interval, bootstrap_mean_interval
 from hjspar.experiments.table1 import (
     METRICS,
     Job,
@@ -27,39 +28,113 @@ from hjspar.experiments.table1 import (
     read_csv,
 )
 
-__all__ = ["TABLE1_COLUMNS", "plot_critic_gap", "plot_figures", "summarise", "write_tables"]
+__all__ = [
+    "TABLE1_COLUMNS",
+    "differences",
+    "plot_critic_gap",
+    "plot_figures",
+    "summarise",
+    "write_tables",
+]
+
+
+def _values(results: Sequence[dict[str, Any]], agent: str, metric: str) -> list[float]:
+    """One number per seed: the agent's ``metric`` (NaN where a run does not have it)."""
+    return [as_number(r.get(metric)) for r in results if r["agent"] == agent]
 
 
 def summarise(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per agent: ``agent`` (its label), ``seeds``, then ``<metric>_mean`` and ``_std``."""
+    """One row per agent: ``agent`` (its label), ``seeds``, then ``<metric>_mean``, ``_std``
+    (population std over seeds) and ``_ci_low`` / ``_ci_high`` (the mean's 95% bootstrap
+    interval over seeds)."""
     rows = []
     for agent in config.agents:
         mine = [r for r in results if r["agent"] == agent]
         row: dict[str, Any] = {"agent": agent_label(agent), "key": agent, "seeds": len(mine)}
         for metric in METRICS:
-            values = np.array([as_number(r[metric]) for r in mine])
+            values = np.array(_values(mine, agent, metric))
             finite = values[np.isfinite(values)]
             row[f"{metric}_mean"] = float(finite.mean()) if finite.size else math.nan
             row[f"{metric}_std"] = float(finite.std()) if finite.size else math.nan
+            row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = bootstrap_mean_interval(finite)
         rows.append(row)
     return rows
 
 
-TABLE1_COLUMNS = ("agent", *(f"{m}_{s}" for m in METRICS for s in ("mean", "std")), "seeds")
+TABLE1_COLUMNS = (
+    "agent",
+    *(f"{m}_{s}" for m in METRICS for s in ("mean", "std", "ci_low", "ci_high")),
+    "seeds",
+)
+DIFFERENCE_METRICS = ("ECP", "AATS", "violations_per_km", "learning_violations_per_km")
+DIFFERENCE_COLUMNS = (
+    "agent",
+    "against",
+    "metric",
+    "difference",
+    "ci_low",
+    "ci_high",
+    "seeds",
+    "against_seeds",
+)
 
 
-def write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
+def differences(config: Table1Config, results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The comparisons the text makes: every SPAR agent against every SafeSAC agent and SAC,
+    the difference of means over seeds with its 95% bootstrap interval."""
+    learners = [a for a in config.agents if agent_preset(a) is not None]
+    spar = [a for a in learners if a.startswith("spar")]
+    baselines = [a for a in learners if a.startswith("safesac") or a == "sac"]
+    rows = []
+    for agent in spar:
+        for against in baselines:
+            for metric in DIFFERENCE_METRICS:
+                mine, theirs = _values(results, agent, metric), _values(results, against, metric)
+                difference, low, high = bootstrap_difference_interval(mine, theirs)
+                rows.append(
+                    {
+                        "agent": agent_label(agent),
+                        "against": agent_label(against),
+                        "metric": metric,
+                        "difference": difference,
+                        "ci_low": low,
+                        "ci_high": high,
+                        "seeds": len(mine),
+                        "against_seeds": len(theirs),
+                    }
+                )
+    return rows
+
+
+def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[dict[str, Any]] = ()) -> None:
+    """table1.csv, differences.csv and tables.md (Tables 1 and 4, the differences)."""
     with atomic_write(out / "table1.csv", "w") as f:
         writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
+    with atomic_write(out / "differences.csv", "w") as f:
+        writer = csv.DictWriter(f, fieldnames=DIFFERENCE_COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(compared)
 
     def cell(row: dict[str, Any], metric: str, digits: int = 1) -> str:
         mean, std = row[f"{metric}_mean"], row[f"{metric}_std"]
         return "n/a" if math.isnan(mean) else f"{mean:.{digits}f} +- {std:.{digits}f}"
 
-    table1 = ["| agent | seeds | ECP (%) | AATS (km/h) |", "|---|---|---|---|"]
-    table1 += [f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {cell(r, 'AATS')} |" for r in rows]
+    def interval(row: dict[str, Any], metric: str, digits: int = 1) -> str:
+        low, high = row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]
+        return "n/a" if math.isnan(low) else f"[{low:.{digits}f}, {high:.{digits}f}]"
+
+    table1 = [
+        "| agent | seeds | ECP (%) | 95% CI | AATS (km/h) | 95% CI "
+        "| ECP, all evaluations | AATS, all evaluations |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    table1 += [
+        f"| {r['agent']} | {r['seeds']} | {cell(r, 'ECP')} | {interval(r, 'ECP')} | {cell(r, 'AATS')} "
+        f"| {interval(r, 'AATS')} | {cell(r, 'ECP_all')} | {cell(r, 'AATS_all')} |"
+        for r in rows
+    ]
     table4 = [
         "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
         "| interventions/km (steps) | interventions/km (events) | violations/km "
@@ -73,8 +148,20 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path) -> None:
         cells += [cell(r, "violations_per_km", 2), cell(r, "learning_violations_per_km", 2)]
         cells += [cell(r, "stuck_share", 2), cell(r, "final_ECP"), cell(r, "final_AATS")]
         table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
+    compared_lines = [
+        "| agent | against | metric | difference of means | 95% CI | seeds |",
+        "|---|---|---|---|---|---|",
+    ]
+    for d in compared:
+        ci = "n/a" if math.isnan(d["ci_low"]) else f"[{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]"
+        value = "n/a" if math.isnan(d["difference"]) else f"{d['difference']:+.2f}"
+        seeds = f"{d['seeds']} vs {d['against_seeds']}"
+        compared_lines.append(f"| {d['agent']} | {d['against']} | {d['metric']} | {value} | {ci} | {seeds} |")
+    text = "## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n"
+    if compared:
+        text += "\n## Differences (95% bootstrap intervals over seeds)\n\n" + "\n".join(compared_lines) + "\n"
     with atomic_write(out / "tables.md", "w") as f:
-        f.write("## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n")
+        f.write(text)
 
 
 # --- figures ------------------------------------------------------------------------------------
