@@ -85,6 +85,10 @@ def test_a_report_applies_the_capped_completion_to_recorded_runs(
     assert classical["ECP_mean"] == 100.0
     assert learner["ECP_mean"] == pytest.approx((10.0 + 100.0 + 50.0) / 3)
     assert learner["violations_per_km_mean"] == pytest.approx(1.0)
+    (last,) = run_table1(
+        dataclasses.replace(config, agents=("sac",), last_evaluations=1), tmp_path, report_only=True
+    )
+    assert last["ECP_mean"] == 50.0 and last["ECP_all_mean"] == pytest.approx(learner["ECP_mean"])
     value.unlink()
     argv = ["table1", "--value", str(value), "--track", "oval", "--seeds", "1"]
     argv += ["--agents", "classical,sac", "--margin", "5.5", "-o", str(tmp_path), "--report-only"]

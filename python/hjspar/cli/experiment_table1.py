@@ -54,6 +54,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=50_000,
         help="step limit of an evaluation lap (default 50,000, the paper's episode limit)",
     )
+    p.add_argument(
+        "--last-evaluations",
+        type=int,
+        default=3,
+        help="a learner's entry per seed: the mean of its last N evaluations (default 3; paper scale: 5)",
+    )
     p.add_argument("--workers", type=int, default=1, help="runs in parallel processes")
     p.add_argument("--ray-address", help="run each (agent, seed) as a Ray task on this cluster")
     p.add_argument(
@@ -78,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
             safesac_margin=args.margin,
             spar_margin=args.spar_margin,
             eval_max_steps=args.eval_max_steps,
+            last_evaluations=args.last_evaluations,
             train_overrides={"eval_max_steps": args.eval_max_steps},
         )
         for name in ("value", "vae", "critic"):  # a report reads only the runs: it needs none of them

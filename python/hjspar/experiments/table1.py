@@ -130,7 +130,6 @@ METRICS = (
 )
 LAP_METRICS = METRICS[:7]
 BASELINE_EVALUATIONS = 3
-LAST_EVALUATIONS = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,6 +153,9 @@ class Table1Config:
         train_overrides: further ``TrainConfig`` fields for every learner (tests shrink
             warm-up, evaluation interval, episode limits).
         eval_max_steps: step limit of a baseline's evaluation lap.
+        last_evaluations: a learner's table entry per seed is the mean of its last this many
+            evaluations (3 for 50k-step runs; the paper-scale campaign uses 5); the tables also
+            give the mean over all evaluations.
     """
 
     value: str
@@ -169,6 +171,7 @@ class Table1Config:
     dynamics: str = "dynamic"
     train_overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
     eval_max_steps: int = 50_000
+    last_evaluations: int = 3
 
     def __post_init__(self) -> None:
         for key in self.agents:
@@ -177,6 +180,8 @@ class Table1Config:
             raise ValueError(f"agents: each agent once, got {list(self.agents)}")
         if self.spar_margin is not None and not math.isfinite(self.spar_margin):
             raise ValueError(f"spar_margin: expected a finite safety value in metres, got {self.spar_margin}")
+        if self.last_evaluations < 1:
+            raise ValueError(f"last_evaluations: expected >= 1, got {self.last_evaluations}")
         if self.steps < 1 or self.seeds < 1:
             raise ValueError(f"steps and seeds: expected >= 1, got {self.steps} and {self.seeds}")
 
@@ -260,10 +265,10 @@ def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
         trainer.close()
     if status != "done":
         raise Interrupted(f"{rundir}: training {status} at a checkpoint; rerun to resume")
-    return _learner_result(job, rundir)
+    return _learner_result(job, rundir, cfg.last_evaluations)
 
 
-def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
+def _learner_result(job: Job, rundir: Path, last_evaluations: int) -> dict[str, Any]:
     """A learner's entry from its run's eval.csv and episodes.csv."""
     evaluations = read_csv(rundir / "eval.csv")
     episodes = read_csv(rundir / "episodes.csv")
@@ -271,7 +276,7 @@ def _learner_result(job: Job, rundir: Path) -> dict[str, Any]:
         "agent": job.agent,
         "seed": job.seed,
         "evaluations": len(evaluations),
-        **_last_evaluations(evaluations),
+        **_last_evaluations(evaluations, last_evaluations),
         **per_km(episodes),
         "learning_violations_per_km": _learning_violations_per_km(rundir, episodes),
         **_final_laps(read_csv(rundir / "final_laps.csv")),
@@ -345,13 +350,13 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
     }
 
 
-def finished_result(job: Job, out: Path) -> dict[str, Any]:
+def finished_result(job: Job, out: Path, last_evaluations: int = 3) -> dict[str, Any]:
     """A finished run's entry from its per-lap files, so that a report applies the metrics'
     current definitions (ECP capped at 100) to runs recorded before them; ``result.json`` where
     those files are gone."""
     rundir = job.directory(out)
     if agent_preset(job.agent) is not None and (rundir / "eval.csv").is_file():
-        return _learner_result(job, rundir)
+        return _learner_result(job, rundir, last_evaluations)
     if agent_preset(job.agent) is None and (rundir / "eval.json").is_file():
         return _baseline_result(job, json.loads((rundir / "eval.json").read_text()))
     return json.loads(_marker(job, out).read_text())
@@ -377,8 +382,8 @@ def lap_metric(row: dict[str, Any], metric: str) -> float:
     return min(value, ECP_MAX) if metric == "ECP" and not math.isnan(value) else value
 
 
-def _last_evaluations(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
-    last = rows[-LAST_EVALUATIONS:]
+def _last_evaluations(rows: Sequence[dict[str, Any]], count: int) -> dict[str, float]:
+    last = rows[-count:]
     return {m: float(np.nanmean([lap_metric(r, m) for r in last])) if last else math.nan for m in LAP_METRICS}
 
 
@@ -423,13 +428,14 @@ def run_table1(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # a directory holds one experiment; more seeds or agents may be added to it
-    settings = {k: v for k, v in config.to_dict().items() if k not in ("seeds", "agents")}
+    reported = ("seeds", "agents", "last_evaluations")  # what a report may change, not the runs
+    settings = {k: v for k, v in config.to_dict().items() if k not in reported}
     runner.check_same_settings(out / "experiment.json", settings, runner.dataclass_defaults(Table1Config))
     # seed-major: a partial experiment has compared every agent on its first seeds
     jobs = [Job(a, s) for s in range(config.seeds) for a in config.agents]
     if report_only:
         jobs = [job for job in jobs if is_finished(job, out)]
-        results = {job: finished_result(job, out) for job in jobs}
+        results = {job: finished_result(job, out, config.last_evaluations) for job in jobs}
     else:
         results = _run_jobs(config, out, jobs, workers, ray_address, progress)
     finished = [results[j] for j in jobs]

@@ -238,7 +238,7 @@ def plot_figures(config: Table1Config, out: Path, window: int = 5_000) -> None:
     baselines = [a for a in config.agents if agent_preset(a) is None]
     colors = {a: f"C{i}" for i, a in enumerate(learners)}  # one colour per agent in every figure
     results = [
-        finished_result(Job(agent, seed), out)
+        finished_result(Job(agent, seed), out, config.last_evaluations)
         for agent in config.agents
         for seed in _finished_seeds(out, agent, config.seeds)
     ]
