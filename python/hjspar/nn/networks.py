@@ -183,19 +183,21 @@ class DuelingQNetwork(nn.Module):
         return relu_chain(self._value_layers, self.speed_encoder(observation)).squeeze(1)
 
     def advantage(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """A_S(x, u), (N,)."""
-        return self.value_and_advantage(observation, action)[1]
+        """A_S(x, u), (N,) (the safety actor's objective: the value head is not evaluated)."""
+        return self._advantage_of(self.speed_encoder(observation), action)
 
     def value_and_advantage(
         self, observation: torch.Tensor, action: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """(V_S(x), A_S(x, u)), each (N,), from one pass of the speed encoder."""
-        if action.ndim != 2 or action.shape[1] != ACTION_DIM:
-            raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
         feature = self.speed_encoder(observation)
         value = relu_chain(self._value_layers, feature).squeeze(1)
-        advantage = relu_chain(self._advantage_layers, torch.cat([feature, action], dim=1)).squeeze(1)
-        return value, advantage
+        return value, self._advantage_of(feature, action)
+
+    def _advantage_of(self, feature: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        if action.ndim != 2 or action.shape[1] != ACTION_DIM:
+            raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
+        return relu_chain(self._advantage_layers, torch.cat([feature, action], dim=1)).squeeze(1)
 
     def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """Q_S(x, u) = V_S(x) + A_S(x, u), (N,)."""
