@@ -3,6 +3,7 @@
 #include <pybind11/stl.h>
 
 #include <memory>
+#include <string>
 
 #include "hjspar/track_value.hpp"
 #include "register.hpp"
@@ -20,7 +21,15 @@ struct OwnedTrackValue {
 };
 
 std::shared_ptr<OwnedTrackValue> make(const Track& track, const py::list& segments, double accel_min,
-                                      double accel_max, double steer_max, double backward_speed_max) {
+                                      double accel_max, double steer_max, double backward_speed_max,
+                                      const std::string& lookup) {
+  LookupPolicy policy;
+  if (lookup == "off_grid_unsafe")
+    policy = LookupPolicy::kOffGridUnsafe;
+  else if (lookup == "clip")
+    policy = LookupPolicy::kClipToGrid;
+  else
+    throw py::value_error("lookup: expected 'off_grid_unsafe' or 'clip', got '" + lookup + "'");
   auto owned = std::make_shared<OwnedTrackValue>();
   std::vector<ValueSegment> parts;
   for (size_t i = 0; i < segments.size(); ++i) {
@@ -40,7 +49,7 @@ std::shared_ptr<OwnedTrackValue> make(const Track& track, const py::list& segmen
                      t[5].cast<double>(), values.data()});
   }
   owned->value =
-      std::make_unique<TrackValue>(track, std::move(parts), accel_min, accel_max, steer_max, backward_speed_max);
+      std::make_unique<TrackValue>(track, std::move(parts), accel_min, accel_max, steer_max, backward_speed_max, policy);
   return owned;
 }
 
@@ -55,7 +64,7 @@ States check_states(const States& states) {
 void register_track_value(py::module_& m) {
   py::class_<OwnedTrackValue, std::shared_ptr<OwnedTrackValue>>(m, "TrackValue")
       .def(py::init(&make), py::arg("track"), py::arg("segments"), py::arg("accel_min"), py::arg("accel_max"),
-           py::arg("steer_max"), py::arg("backward_speed_max"))
+           py::arg("steer_max"), py::arg("backward_speed_max"), py::arg("lookup") = "off_grid_unsafe")
       .def(
           "query",
           [](const OwnedTrackValue& self, const States& states) {

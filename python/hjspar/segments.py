@@ -6,6 +6,21 @@ at the grid's top speed, so that every braking manoeuvre that starts in the core
 grid (a shorter overlap makes values near the cut wrong: the test suite shows it). The local
 frame is aligned with the chord of the covered stretch; its axes are (x, y) in metres, the speed
 v and the heading relative to the frame's +x axis.
+
+Two layouts (``SolveParams.layout``):
+
+- ``"chord"`` (hjspar's presets): the frame is aligned with the chord of the covered stretch, the
+  grid covers every edge point of it plus ``lateral_margin`` on both axes at ``cell_size``
+  spacing, and the heading axis is the full, periodic circle.
+- ``"release"`` (``--preset paper``, the SPAR release's SafeSAC value): the frame sits at the
+  centreline point of the core's start, aligned with the track's heading there; x and y span the
+  rectangle of the window's four end boundary points (left and right edge at its first and last
+  point), y widened by ``lateral_margin``, in a fixed ``xy_nodes`` nodes whatever the size.
+
+With ``heading_span`` set, the heading axis covers only the window's range of track headings
+(relative to the frame) widened by +-``heading_span``: a range shorter than 2 pi, so the axis is
+*not* periodic. (The release marked such an axis periodic, which wraps the value at one end of
+the range onto the other; hjspar does not copy that.)
 """
 
 from __future__ import annotations
@@ -24,7 +39,9 @@ from hjspar.track import Track
 
 __all__ = ["PRESETS", "SolveParams", "Segment", "plan_segments", "segment_l", "stopping_distance"]
 
-Preset = Literal["coarse", "default", "fine"]
+Preset = Literal["coarse", "default", "fine", "paper"]
+LOOKUPS = ("off_grid_unsafe", "clip")
+LAYOUTS = ("chord", "release")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,6 +69,12 @@ class SolveParams:
     wheelbase: float = vehicle.WHEELBASE
     accel_bounds: tuple[float, float] = (vehicle.ACCEL_MIN, vehicle.ACCEL_MAX)
     steer_bounds: tuple[float, float] = (-vehicle.MAX_STEER, vehicle.MAX_STEER)
+    layout: str = "chord"  # "chord" or "release" (module docstring)
+    xy_nodes: tuple[int, int] | None = None  # fixed x, y node counts per segment; None: cell_size
+    heading_span: float | None = None  # None: the full circle (periodic); else track headings +- this
+    # What a state off its segment's grid gets at lookup: "off_grid_unsafe" (negative, brake) or
+    # "clip" (moved onto the grid's nearest point, as the SPAR release's SafeSAC did).
+    lookup: str = "off_grid_unsafe"
 
     def __post_init__(self) -> None:
         positive = ("cell_size", "speed_max", "core_length", "max_horizon", "convergence_tolerance")
@@ -79,12 +102,26 @@ class SolveParams:
                 f"SolveParams.accel_bounds: expected finite (lo, hi) with lo < 0 <= hi (the car must be "
                 f"able to brake), got {self.accel_bounds}"
             )
+        self._check_layout()
         lo, hi = self.steer_bounds
         if not (-math.pi / 2 < lo < hi < math.pi / 2):
             raise ValueError(
                 f"SolveParams.steer_bounds: expected wheel angles -pi/2 < lo < hi < pi/2 rad, got "
                 f"{self.steer_bounds}"
             )
+
+    def _check_layout(self) -> None:
+        if self.lookup not in LOOKUPS:
+            raise ValueError(f"SolveParams.lookup: expected one of {LOOKUPS}, got {self.lookup!r}")
+        if self.layout not in LAYOUTS:
+            raise ValueError(f"SolveParams.layout: expected one of {LAYOUTS}, got {self.layout!r}")
+        if self.layout == "release" and self.xy_nodes is None:
+            raise ValueError("SolveParams.xy_nodes: the 'release' layout needs fixed x, y node counts")
+        if self.xy_nodes is not None and (len(self.xy_nodes) != 2 or min(self.xy_nodes) < 2):
+            raise ValueError(f"SolveParams.xy_nodes: expected two node counts >= 2, got {self.xy_nodes}")
+        span = self.heading_span
+        if span is not None and not (0 < span <= math.pi / 2):
+            raise ValueError(f"SolveParams.heading_span: expected an angle in (0, pi/2] rad, got {span}")
 
     @property
     def dynamics(self) -> KinematicCar:
@@ -123,13 +160,18 @@ class SolveParams:
         d = dataclasses.asdict(self)
         d["accel_bounds"] = list(self.accel_bounds)
         d["steer_bounds"] = list(self.steer_bounds)
+        d["xy_nodes"] = None if self.xy_nodes is None else list(self.xy_nodes)
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> SolveParams:
+        """Also reads files written before layout, xy_nodes, heading_span and lookup existed:
+        their defaults are what those files were solved and looked up with."""
         d = dict(d)
         d["accel_bounds"] = tuple(d["accel_bounds"])
         d["steer_bounds"] = tuple(d["steer_bounds"])
+        if d.get("xy_nodes") is not None:
+            d["xy_nodes"] = tuple(d["xy_nodes"])
         return cls(**d)
 
 
@@ -154,6 +196,25 @@ PRESETS: dict[str, SolveParams] = {
         heading_nodes=36,
         core_length=90.0,
         accuracy="medium",
+    ),
+    # The SPAR release's SafeSAC value (shared/L2R_TASK.md, "SafeSAC's released value"): 15 x 15
+    # x 10 x 18 nodes per segment, v in [0, 30] m/s, track headings +-pi/6 (not periodic), a 0.6 s
+    # horizon, a segment every ~12 m covering ~18 m, steering +-pi/18, states clipped at lookup.
+    "paper": SolveParams(
+        preset="paper",
+        layout="release",
+        xy_nodes=(15, 15),
+        speed_max=30.0,
+        speed_nodes=10,
+        heading_nodes=18,
+        heading_span=math.pi / 6,
+        core_length=12.0,
+        upstream=0.0,
+        overlap=6.0,
+        lateral_margin=1.0,
+        horizon=0.6,
+        steer_bounds=(-math.pi / 18, math.pi / 18),
+        lookup="clip",
     ),
 }
 
@@ -224,31 +285,82 @@ def plan_segments(track: Track, params: SolveParams) -> list[Segment]:
     """Cores of equal length tiling the lap, each with a grid covering its stretch of track."""
     count = max(1, round(track.length / params.core_length))
     core = track.length / count
-    h = params.cell_size
     segments = []
     for i in range(count):
         s0, s1 = i * core, (i + 1) * core
-        reach = np.arange(s0 - params.upstream, s1 + params.downstream + 0.5, 0.5)
-        centre = track.position(reach)
-        origin = track.position(np.array([s0]))[0]
-        chord = centre[-1] - centre[0]
-        if np.hypot(*chord) > 1.0:
-            angle = math.atan2(chord[1], chord[0])
-        else:  # the stretch closes on itself: fall back to the heading at the core's start
-            angle = float(track.heading(np.array([s0]))[0])
-        origin_xy = (float(origin[0]), float(origin[1]))
-        local = _to_frame(_edge_points(track, reach), origin_xy, angle)
-        lo = np.floor((local.min(axis=0) - params.lateral_margin) / h) * h
-        hi = np.ceil((local.max(axis=0) + params.lateral_margin) / h) * h
-        shape = [int(round((hi[k] - lo[k]) / h)) + 1 for k in range(2)]
+        if params.layout == "release":
+            origin_xy, angle, lo, hi, xy_shape = _release_rectangle(track, params, s0, s1)
+        else:
+            origin_xy, angle, lo, hi, xy_shape = _chord_rectangle(track, params, s0, s1)
+        if params.heading_span is None:
+            psi_lo, psi_hi, periodic = -math.pi, math.pi, (3,)
+        else:
+            psi_lo, psi_hi = _heading_range(track, params, s0, s1, angle)
+            periodic = ()
         grid = Grid(
-            [lo[0], lo[1], 0.0, -math.pi],
-            [hi[0], hi[1], params.speed_max, math.pi],
-            [shape[0], shape[1], params.speed_nodes, params.heading_nodes],
-            periodic_dims=(3,),
+            [lo[0], lo[1], 0.0, psi_lo],
+            [hi[0], hi[1], params.speed_max, psi_hi],
+            [xy_shape[0], xy_shape[1], params.speed_nodes, params.heading_nodes],
+            periodic_dims=periodic,
         )
         segments.append(Segment(i, s0, s1, origin_xy, angle, grid))
     return segments
+
+
+Rectangle = tuple[tuple[float, float], float, np.ndarray, np.ndarray, tuple[int, int]]
+
+
+def _chord_rectangle(track: Track, params: SolveParams, s0: float, s1: float) -> Rectangle:
+    """hjspar's layout: chord-aligned, every edge point of the stretch plus the lateral margin."""
+    h = params.cell_size
+    reach = np.arange(s0 - params.upstream, s1 + params.downstream + 0.5, 0.5)
+    centre = track.position(reach)
+    origin = track.position(np.array([s0]))[0]
+    chord = centre[-1] - centre[0]
+    if np.hypot(*chord) > 1.0:
+        angle = math.atan2(chord[1], chord[0])
+    else:  # the stretch closes on itself: fall back to the heading at the core's start
+        angle = float(track.heading(np.array([s0]))[0])
+    origin_xy = (float(origin[0]), float(origin[1]))
+    local = _to_frame(_edge_points(track, reach), origin_xy, angle)
+    lo = np.floor((local.min(axis=0) - params.lateral_margin) / h) * h
+    hi = np.ceil((local.max(axis=0) + params.lateral_margin) / h) * h
+    shape = [int(round((hi[k] - lo[k]) / h)) + 1 for k in range(2)]
+    if params.xy_nodes is not None:
+        shape = list(params.xy_nodes)
+    return origin_xy, angle, lo, hi, (shape[0], shape[1])
+
+
+def _release_rectangle(track: Track, params: SolveParams, s0: float, s1: float) -> Rectangle:
+    """The release's layout: the frame of the centreline point at the core's start, the rectangle
+    of the window's four end boundary points, y widened by the lateral margin."""
+    origin = track.position(np.array([s0]))[0]
+    angle = float(track.heading(np.array([s0]))[0])
+    origin_xy = (float(origin[0]), float(origin[1]))
+    ends = np.array([s0 - params.upstream, s1 + params.downstream])
+    local = _to_frame(_edge_points(track, ends), origin_xy, angle)
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    lo[1] -= params.lateral_margin
+    hi[1] += params.lateral_margin
+    assert params.xy_nodes is not None  # checked by SolveParams
+    return origin_xy, angle, lo, hi, (params.xy_nodes[0], params.xy_nodes[1])
+
+
+def _heading_range(
+    track: Track, params: SolveParams, s0: float, s1: float, angle: float
+) -> tuple[float, float]:
+    """The window's track headings relative to the frame, widened by +-heading_span."""
+    assert params.heading_span is not None
+    s = np.arange(s0 - params.upstream, s1 + params.downstream + 0.25, 0.5)
+    relative = np.unwrap(track.heading(s)) - angle
+    relative -= 2 * math.pi * round(relative[0] / (2 * math.pi))  # the first one within [-pi, pi]
+    lo, hi = float(relative.min()) - params.heading_span, float(relative.max()) + params.heading_span
+    if lo < -math.pi or hi > math.pi:
+        raise ValueError(
+            f"segment at s = {s0:.1f} m: its headings span [{lo:.2f}, {hi:.2f}] rad relative to its "
+            "frame, beyond [-pi, pi]; use shorter segments or the full heading circle (no heading_span)"
+        )
+    return lo, hi
 
 
 def segment_l(track: Track, segment: Segment) -> np.ndarray:

@@ -55,13 +55,16 @@ class SolvePlan:
         return sum(s.grid.size for s in self.segments)
 
     def time_step(self) -> float:
-        """The CFL-limited step of the segment grids (they share their spacings)."""
-        p, g = self.params, self.segments[0].grid
-        dx, dy, dv, dpsi = g.spacing
+        """The CFL-limited step of the finest segment grid (the presets' chord grids share their
+        spacings; the release layout sizes each segment's grid to its stretch)."""
+        p = self.params
         tan_max = math.tan(max(abs(b) for b in p.steer_bounds))
-        rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
-        rate += p.speed_max * tan_max / p.wheelbase / dpsi
-        return p.settings.cfl / rate
+        rates = []
+        for seg in self.segments:
+            dx, dy, dv, dpsi = seg.grid.spacing
+            rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
+            rates.append(rate + p.speed_max * tan_max / p.wheelbase / dpsi)
+        return p.settings.cfl / max(rates)
 
     def horizon_seconds(self) -> float:
         """The longest look-back a segment may solve: the horizon, or the convergence limit."""
@@ -83,18 +86,26 @@ class SolvePlan:
 
     def describe(self, workers: int, threads: int) -> str:
         p = self.params
-        g = self.segments[0].grid
         shapes = [s.grid.shape for s in self.segments]
+        spacings = np.array([s.grid.spacing for s in self.segments])
+        spacing = tuple(round(float(h), 3) for h in spacings.min(axis=0))
+        if not np.all(spacings == spacings[0]):
+            spacing = f"{spacing} .. {tuple(round(float(h), 3) for h in spacings.max(axis=0))}"
+        heading = (
+            "periodic" if self.segments[0].grid.periodic[3] else f"track headings +-{p.heading_span:.3g} rad"
+        )
         lines = [
             f"track      {self.track.source}: {self.track.length:.0f} m, "
             f"fingerprint {self.track.fingerprint[:12]}",
-            f"preset     {p.preset}: cells {p.cell_size} m, "
-            f"speed 0-{p.speed_max:g} m/s in {p.speed_nodes} nodes, heading {p.heading_nodes} nodes, "
+            f"preset     {p.preset}: "
+            + (f"cells {p.cell_size} m, " if p.xy_nodes is None else f"{p.xy_nodes} x, y nodes, ")
+            + f"speed 0-{p.speed_max:g} m/s in {p.speed_nodes} nodes, heading {p.heading_nodes} nodes "
+            f"({heading}), lookup {p.lookup}, steering +-{p.steer_bounds[1]:.3f} rad, "
             f"scheme {p.accuracy}, " + ("to convergence" if p.horizon is None else f"horizon {p.horizon} s"),
             f"segments   {len(self.segments)} cores of {self.track.length / len(self.segments):.1f} m, "
-            f"{p.upstream:g} m upstream and {p.downstream:.1f} m downstream overlap (stopping distance)",
-            f"grids      {min(shapes)} .. {max(shapes)} (x, y, v, psi), spacing "
-            f"{tuple(round(h, 3) for h in g.spacing)}",
+            f"{p.upstream:g} m upstream and {p.downstream:.1f} m downstream overlap"
+            + (" (stopping distance)" if p.overlap is None else ""),
+            f"grids      {min(shapes)} .. {max(shapes)} (x, y, v, psi), spacing {spacing}",
             f"cells      {self.cells:,} in all ({self.cells / len(self.segments):,.0f} per segment)",
             f"memory     about {self.peak_memory_bytes(workers) / 2**30:.2f} GiB peak "
             f"with {workers} worker(s)",

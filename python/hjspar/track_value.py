@@ -9,10 +9,20 @@ valid value.
 
 Lookup is in C++ (``cpp/track/include/hjspar/track_value.hpp``): for world states (x, y, v, psi) it
 finds the segment whose core holds the state's projection onto the centreline and interpolates
-multilinearly in that segment's frame. States off every grid, or above the grids' top speed, are
-unsafe: their value is ``min(l(x, y), -1)`` (never NaN, never safe) and their control is
-"brake, wheels straight". So are states heading against the race direction faster than
-``SolveParams.backward_speed_max`` (their braking distance would leave the grid upstream).
+multilinearly in that segment's frame. What a state off its segment's grid gets is the file's
+lookup policy, ``params.lookup`` in the metadata:
+
+- ``"off_grid_unsafe"`` (hjspar's presets, and every file written before the policy was
+  recorded): states off every grid, or above the grids' top speed, are unsafe: their value is
+  ``min(l(x, y), -1)`` (never NaN, never safe) and their control is "brake, wheels straight". So
+  are states heading against the race direction faster than ``SolveParams.backward_speed_max``
+  (their braking distance would leave the grid upstream).
+- ``"clip"`` (``--preset paper``, as the SPAR release's SafeSAC looked its value up): every finite
+  state is moved onto the nearest point of its segment's grid along each non-periodic axis (x,
+  y, v, and a heading axis that covers a range rather than the circle) and answered there: a car
+  faster than the top speed reads the top speed's value, one beside the rectangle its edge's.
+
+Non-finite states are unsafe under either policy.
 """
 
 from __future__ import annotations
@@ -81,6 +91,7 @@ class TrackValue:
             accel_max,
             params.steer_bounds[1],
             params.backward_speed_max,
+            params.lookup,
         )
 
     def __copy__(self) -> TrackValue:
@@ -100,11 +111,12 @@ class TrackValue:
         return s
 
     def interpolate(self, states: np.ndarray) -> np.ndarray:
-        """V at world states; negative (unsafe) off every grid."""
+        """V at world states; negative (unsafe) off every grid, unless the lookup policy clips."""
         return self._core.value(self._states(states))
 
     def gradient(self, states: np.ndarray) -> np.ndarray:
-        """dV/d(x, y, v, psi) in the world frame, (N, 4); zeros off every grid."""
+        """dV/d(x, y, v, psi) in the world frame, (N, 4); zeros off every grid (at the clipped
+        state under the "clip" policy)."""
         return self._core.query(self._states(states))[1]
 
     def optimal_control(self, states: np.ndarray) -> np.ndarray:

@@ -19,16 +19,20 @@ double wrap_angle(double a) {
 }  // namespace
 
 TrackValue::TrackValue(Track track, std::vector<ValueSegment> segments, double accel_min, double accel_max,
-                       double steer_max, double backward_speed_max)
+                       double steer_max, double backward_speed_max, LookupPolicy policy)
     : track_(std::move(track)), segments_(std::move(segments)), accel_min_(accel_min), accel_max_(accel_max),
-      steer_max_(steer_max), backward_speed_max_(backward_speed_max) {
+      steer_max_(steer_max), backward_speed_max_(backward_speed_max), policy_(policy) {
   if (segments_.empty()) throw std::invalid_argument("TrackValue: no segments");
   for (size_t i = 0; i < segments_.size(); ++i) {
     const auto& seg = segments_[i];
     const std::string name = "TrackValue: segment " + std::to_string(i);
     if (seg.grid.ndim() != 4) throw std::invalid_argument(name + ": grid must be 4D (x, y, v, psi)");
-    if (!seg.grid.periodic()[3] || seg.grid.periodic()[0] || seg.grid.periodic()[1] || seg.grid.periodic()[2])
-      throw std::invalid_argument(name + ": only the heading axis may be (and must be) periodic");
+    if (seg.grid.periodic()[0] || seg.grid.periodic()[1] || seg.grid.periodic()[2])
+      throw std::invalid_argument(name + ": only the heading axis may be periodic");
+    if (seg.grid.periodic()[3] && std::abs(seg.grid.period(3) - 2 * M_PI) > 1e-9)
+      throw std::invalid_argument(name + ": a periodic heading axis must span 2 pi");
+    if (!seg.grid.periodic()[3] && !(seg.grid.lo()[3] >= -M_PI - 1e-9 && seg.grid.hi()[3] <= M_PI + 1e-9))
+      throw std::invalid_argument(name + ": a heading range must lie within [-pi, pi]");
     if (!seg.values) throw std::invalid_argument(name + ": no values");
     if (!(seg.s_end > seg.s_begin)) throw std::invalid_argument(name + ": empty core");
     if (i > 0 && std::abs(seg.s_begin - segments_[i - 1].s_end) > 1e-6)
@@ -60,9 +64,13 @@ SafetyQuery TrackValue::query(double x, double y, double v, double psi, bool wan
   const ValueSegment& seg = segments_[i];
   const double c = std::cos(seg.angle), s = std::sin(seg.angle);
   const double dx = x - seg.origin_x, dy = y - seg.origin_y;
-  const double local[4] = {c * dx + s * dy, -s * dx + c * dy, v, wrap_angle(psi - seg.angle)};
+  double local[4] = {c * dx + s * dy, -s * dx + c * dy, v, wrap_angle(psi - seg.angle)};
   double grad[4];
-  const bool fast_backwards = std::abs(local[3]) > M_PI / 2 && v > backward_speed_max_;
+  const bool clip = policy_ == LookupPolicy::kClipToGrid;
+  if (clip)
+    for (int k = 0; k < 4; ++k)
+      if (!seg.grid.periodic()[k]) local[k] = std::fmin(std::fmax(local[k], seg.grid.lo()[k]), seg.grid.hi()[k]);
+  const bool fast_backwards = !clip && std::abs(local[3]) > M_PI / 2 && v > backward_speed_max_;
   const double value = fast_backwards ? NAN : interpolate<4, float>(seg.grid, seg.values, local, grad);
   if (std::isnan(value)) {  // outside the segment's grid, v beyond its speed range, or backwards too fast
     q.value = std::min(track_.signed_distance(x, y), kOffGridValue);

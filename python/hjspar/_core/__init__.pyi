@@ -411,7 +411,7 @@ class Track:
     def source(self) -> str:
         ...
 class TrackValue:
-    def __init__(self, track: Track, segments: list, accel_min: typing.SupportsFloat | typing.SupportsIndex, accel_max: typing.SupportsFloat | typing.SupportsIndex, steer_max: typing.SupportsFloat | typing.SupportsIndex) -> None:
+    def __init__(self, track: Track, segments: list, accel_min: typing.SupportsFloat | typing.SupportsIndex, accel_max: typing.SupportsFloat | typing.SupportsIndex, steer_max: typing.SupportsFloat | typing.SupportsIndex, backward_speed_max: typing.SupportsFloat | typing.SupportsIndex, lookup: str = 'off_grid_unsafe') -> None:
         ...
     def query(self, states: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64]]:
         """

@@ -18,7 +18,7 @@ _OVERRIDES = {
     "cell_size": (float, "grid spacing in x and y, metres"),
     "speed_max": (float, "top of the speed axis, m/s"),
     "speed_nodes": (int, "nodes on the speed axis"),
-    "heading_nodes": (int, "nodes on the (periodic) heading axis"),
+    "heading_nodes": (int, "nodes on the heading axis"),
     "core_length": (float, "target length of each segment's core, metres"),
     "overlap": (float, "downstream overlap, metres (default: the stopping distance at top speed)"),
     "upstream": (float, "track before each core on its grid, metres"),

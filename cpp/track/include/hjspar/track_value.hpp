@@ -4,6 +4,10 @@
 // segment's direction, speed v, heading relative to that direction). A world state
 // (x, y, v, psi) is answered by the segment whose core [s_begin, s_end) holds the state's
 // projection onto the centreline, multilinearly in that segment's frame.
+//
+// What a state outside its segment's grid gets is the value's lookup policy, recorded in its file:
+// kOffGridUnsafe (hjspar's default) answers it as unsafe; kClipToGrid (the SPAR release's SafeSAC)
+// moves it onto the nearest point of the grid along every non-periodic axis and answers that.
 #pragma once
 
 #include <cstdint>
@@ -30,16 +34,21 @@ struct SafetyQuery {
   int segment;         // which segment answered, -1 if none
 };
 
+enum class LookupPolicy { kOffGridUnsafe, kClipToGrid };
+
 class TrackValue {
  public:
   // `segments` in order of s_begin, their cores tiling [0, track.length()).
   // backward_speed_max: states heading against their segment's direction (|psi_rel| > pi / 2)
   // faster than this are not covered (their braking would leave the grid upstream): unsafe.
+  // The heading axis may be periodic (the full circle) or not (a range of headings); x, y and v
+  // are not. Under kClipToGrid every finite state is answered, backward_speed_max is not used.
   TrackValue(Track track, std::vector<ValueSegment> segments, double accel_min, double accel_max, double steer_max,
-             double backward_speed_max);
+             double backward_speed_max, LookupPolicy policy = LookupPolicy::kOffGridUnsafe);
 
   // The value given to states no segment covers (off every grid, above the top speed, or going
-  // backwards faster than backward_speed_max): min(l(x, y), kOffGridValue), never safe.
+  // backwards faster than backward_speed_max) under kOffGridUnsafe, and to non-finite states under
+  // either policy: min(l(x, y), kOffGridValue), never safe.
   static constexpr double kOffGridValue = -1.0;
 
   SafetyQuery query(double x, double y, double v, double psi, bool want_control) const;
@@ -50,11 +59,13 @@ class TrackValue {
   int segment_at(double s) const;  // the segment whose core holds arc length s
   const std::vector<ValueSegment>& segments() const { return segments_; }
   const Track& track() const { return track_; }
+  LookupPolicy policy() const { return policy_; }
 
  private:
   Track track_;
   std::vector<ValueSegment> segments_;
   double accel_min_, accel_max_, steer_max_, backward_speed_max_;
+  LookupPolicy policy_;
 };
 
 }  // namespace hjspar
