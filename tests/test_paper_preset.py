@@ -145,3 +145,34 @@ def test_paper_preset_dry_run_names_its_choices(capsys: pytest.CaptureFixture[st
     assert "lookup clip" in err and "track headings +-0.524 rad" in err and "horizon 0.6 s" in err
     with pytest.raises(ValueError, match="lookup"):
         dataclasses.replace(PAPER, lookup="wrap")
+
+
+def test_plot_draws_one_row_per_value_of_the_same_track(
+    oval_value: hjspar.TrackValue, paper_oval_file: Path, tmp_path: Path
+) -> None:
+    from hjspar.cli import plot
+
+    default_file = oval_value.save(tmp_path / "default.hjv")
+    out = tmp_path / "both.png"
+    args = ["--speed", "10", "--headings", "0,30", "--window", "30", "--resolution", "1"]
+    assert plot.main([str(default_file), str(paper_oval_file), "-o", str(out), *args]) == 0
+    assert plot.main([str(default_file), "-o", str(tmp_path / "one.png"), *args]) == 0
+    import matplotlib.image
+
+    two_rows, one_row = matplotlib.image.imread(out), matplotlib.image.imread(tmp_path / "one.png")
+    assert two_rows.shape[0] > 1.8 * one_row.shape[0] and two_rows.shape[1] == one_row.shape[1]
+    twisty = tracks.load("twisty")  # a value of another track cannot share the picture
+    other = linear_track_value(twisty, PAPER).save(tmp_path / "twisty.hjv")
+    assert plot.main([str(default_file), str(other), "-o", str(tmp_path / "x.png"), *args]) == 2
+
+
+def test_verify_starts_and_caps_speeds_as_asked(paper_oval_file: Path) -> None:
+    from hjspar.verify import random_states_above, shielded_nominal_laps
+
+    value = load_track_value(paper_oval_file)
+    states = random_states_above(value, -np.inf, 500, np.random.default_rng(0), speed_max=5.0)
+    assert states[:, 2].max() <= 5.0 and states[:, 2].max() > 4.0
+    default_speeds = random_states_above(value, -np.inf, 500, np.random.default_rng(0))[:, 2]
+    assert 0.6 * 30.0 < default_speeds.max() <= 0.7 * 30.0
+    slow = shielded_nominal_laps(value, 1.0, runs=20, max_steps=50, start_speed_max=3.0, plant_speed_max=4.0)
+    assert slow.start_speed < 3.0 and 0 < slow.mean_speed <= 4.0 and slow.mean_progress > 0
