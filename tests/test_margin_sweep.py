@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from hjspar.cli.sweep import main as sweep_main
-from hjspar.experiments.margin_sweep import CSV_COLUMNS, parse_margins
+from hjspar.experiments.margin_sweep import CSV_COLUMNS, parse_margins, summary_table
 
 ISSUE_COLUMNS = ("margin", "seed", "ECP", "AATS", "interventions_per_km", "violations_per_km")
 
@@ -57,3 +57,11 @@ def test_the_sweep_refuses_results_of_other_settings(tmp_path: Path, oval_value_
 def test_a_missing_value_file_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = sweep_main(["--track", "oval", "--value", str(tmp_path / "no.hjv"), "-o", str(tmp_path / "s")])
     assert code == 2 and "no such file" in capsys.readouterr().err
+
+
+def test_the_table_shows_a_measured_zero_and_marks_a_missing_column() -> None:
+    row = {"margin": 6.5, "ECP": 100.0, "AATS": 7.6, "interventions_per_km": 3300.0}
+    rows = [{**row, "violations_per_km": 0.0, "termination": "success"}, {**row, "termination": "success"}]
+    line = summary_table(rows).splitlines()[-1]
+    assert "| 0.0 +- 0.0 | 2/2 |" in line  # violations: the one measured zero, not n/a
+    assert "| n/a |" in line  # intervention events: in neither row

@@ -233,7 +233,8 @@ def summary_table(rows: Sequence[dict[str, Any]]) -> str:
     for margin, group in _group(rows).items():
 
         def stat(key: str, group: list[dict[str, Any]] = group) -> str:
-            values = np.array([float(r.get(key) or "nan") for r in group])  # older rows lack events
+            # older rows lack events (missing or empty); a 0 is a measured zero, not a missing value
+            values = np.array([float("nan" if r.get(key) in (None, "") else r[key]) for r in group])
             values = values[np.isfinite(values)]
             return f"{values.mean():.1f} +- {values.std():.1f}" if values.size else "n/a"
 
