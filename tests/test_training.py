@@ -251,3 +251,37 @@ def test_the_seed_sets_the_initial_weights(tmp_path: Path) -> None:
     torch.rand(3)  # whatever the process drew before
     first, again, other = initial_weights(0, "a"), initial_weights(0, "b"), initial_weights(1, "c")
     assert torch.equal(first, again) and not torch.equal(first, other)
+
+
+def test_relabelling_takes_the_labels_from_another_value(
+    dataset_dir: Path, pretrained: tuple[Path, Path], oval_value, tmp_path: Path
+) -> None:
+    from hjspar.pretrain.critic import relabelled
+    from hjspar.segments import PRESETS, plan_segments
+    from hjspar.track_value import TrackValue
+    from hjspar.wrappers.shield import safe_actions
+
+    dataset = open_dataset(dataset_dir)
+    params = PRESETS["paper"]
+    segments = plan_segments(oval_value.track, params)
+    other = TrackValue(
+        oval_value.track,
+        params,
+        segments,
+        [np.ascontiguousarray(2.0 + 0.1 * s.grid.states()[..., 2], dtype=np.float32) for s in segments],
+    )
+    states = dataset["state"][:]
+    hj, safe = relabelled(dataset, other)
+    np.testing.assert_array_equal(hj, other.interpolate(states).astype(np.float32))
+    np.testing.assert_array_equal(safe, safe_actions(other, states, 2.0, 0.3)[1])
+    assert not np.allclose(hj, dataset["hj_value"][:])  # not the recorded labels
+    config = CriticPretrainConfig(epochs=1, actor_epochs=0, simulator_states=0, max_records=300, relabel=True)
+    _, critic_file = pretrained
+    out = tmp_path / "critic_relabelled.pt"
+    report = pretrain_critic(
+        dataset, FeatureExtractor.from_file(pretrained[0]), out, config, value=other, log=lambda s: None
+    )
+    assert report["labels"] == {"from": "relabelled", "value_preset": "paper", "lookup": "clip"}
+    assert critic_file.exists() and out.exists()
+    with pytest.raises(ValueError, match="relabel needs"):
+        pretrain_critic(dataset, None, out, dataclasses.replace(config, advantage_target="zero"), None)

@@ -1,7 +1,7 @@
 """``hjspar-pretrain vae|critic``: SPAR's pretrained VAE encoder and warm-start safety critic.
 
     hjspar-pretrain vae --data DATASET_DIR -o vae.pt
-    hjspar-pretrain critic --data DATASET_DIR --vae vae.pt -o critic.pt [--value OUT.hjv]
+    hjspar-pretrain critic --data DATASET_DIR --vae vae.pt -o critic.pt [--value OUT.hjv [--relabel]]
 
 The dataset is a SafeRandom collection (``hjspar-collect``). ``vae`` also writes ``vae.png``
 (held-out frames and reconstructions); ``critic`` writes ``critic.json`` / ``critic.md`` (Table 3,
@@ -61,6 +61,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     critic.add_argument("--simulator-states", type=int, default=2000, help="0: no simulator labels")
     critic.add_argument("--records", type=int, help="a random subset of this many records (default: all)")
+    critic.add_argument(
+        "--relabel",
+        action="store_true",
+        help="take the HJ labels (value, safe action) from --value at the records' states instead of "
+        "those recorded in the dataset (warm-start from another value, e.g. --preset paper's)",
+    )
 
     for sp in (vae, critic):
         sp.add_argument("--seed", type=int, default=0)
@@ -106,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                 advantage_target=args.advantage_target,
                 simulator_states=args.simulator_states,
                 max_records=args.records,
+                relabel=args.relabel,
                 seed=args.seed,
             )
             pretrain_critic(dataset, FeatureExtractor.from_file(args.vae, device), args.output, config, value)

@@ -1,5 +1,8 @@
 """Safety critic pretraining (the paper's Sec. 5.1 and Table 3): SPAR's warm start.
 
+0. With ``relabel``, replace the dataset's HJ labels (``hj_value``, ``safe_action``: those of the
+   value it was collected with) by another value's at the records' states, e.g. the paper
+   preset's: the same frames and actions, the warm start of a different static value.
 1. Encode the dataset once with the frozen VAE (cached next to the output, keyed by the VAE's
    weights and the dataset's size).
 2. Split by episode (held-out episodes never share frames with training ones).
@@ -71,6 +74,8 @@ class CriticPretrainConfig:
     validation_fraction: share of episodes held out for Table 3.
     simulator_states: held-out states labelled by simulator rollouts (0: skip; needs a value).
     simulator_horizon_s: seconds per simulator rollout.
+    relabel: take V_HJ and the HJ safe action from the given value at the records' states
+        instead of the dataset's recorded ones (module docstring, step 0).
     seed: split, initialisation, sampling.
     """
 
@@ -84,6 +89,7 @@ class CriticPretrainConfig:
     max_records: int | None = None
     simulator_states: int = 2000
     simulator_horizon_s: float = 5.0
+    relabel: bool = False
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -248,12 +254,17 @@ def pretrain_critic(
     cfg = config or CriticPretrainConfig()
     if cfg.advantage_target == "hj" and value is None:
         raise ValueError("advantage_target 'hj' needs the circuit's HJ value (--value)")
+    if cfg.relabel and value is None:
+        raise ValueError("relabel needs the HJ value to relabel the dataset with (--value)")
     output = Path(output)
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    hj_all = dataset["hj_value"][:].astype(np.float32)
-    # The records a step (an action) was taken from, with a finite value; a random subset of them.
-    rows = np.flatnonzero(~dataset["final"][:] & np.isfinite(hj_all))
+    recorded = dataset["hj_value"][:].astype(np.float32)
+    hj_all, safe_all = relabelled(dataset, value) if cfg.relabel else (recorded, dataset["safe_action"])
+    # The records a step (an action) was taken from, with a finite value (recorded, and relabelled:
+    # the same rows either way when both are finite, so the encoded features are shared); a
+    # random subset of them.
+    rows = np.flatnonzero(~dataset["final"][:] & np.isfinite(recorded) & np.isfinite(hj_all))
     if cfg.max_records is not None and len(rows) > cfg.max_records:
         rows = np.sort(rng.choice(rows, size=cfg.max_records, replace=False))
     obs_rows = encode_dataset(dataset, extractor, rows, output.with_suffix(".features.npz"), log=log)
@@ -265,7 +276,7 @@ def pretrain_critic(
     obs = torch.as_tensor(obs_rows)
     actions_np = dataset["action"][rows].astype(np.float32)
     actions = torch.as_tensor(actions_np)
-    safe_actions = torch.as_tensor(dataset["safe_action"][rows].astype(np.float32))
+    safe_actions = torch.as_tensor(safe_all[rows].astype(np.float32))
     values = torch.as_tensor(hj)
     states = dataset["state"][rows].astype(np.float64)
     train = torch.as_tensor(train_rows)
@@ -316,6 +327,7 @@ def pretrain_critic(
     report: dict[str, Any] = {
         "records": {"train": len(train_rows), "held_out": len(test_rows)},
         "advantage_target": cfg.advantage_target,
+        "labels": _label_source(dataset, value, cfg),
         "actor_pretrained": cfg.actor_epochs > 0,
         "critic_mse": critic_history,
         "actor_mse": actor_history,
@@ -344,6 +356,31 @@ def pretrain_critic(
     )
     write_report(report, output)
     return report
+
+
+def relabelled(dataset: Any, value: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(hj_value (N,), safe_action (N, 2)) of ``value`` at every record's state: its V, and the
+    shield's safe action there with the dataset's creep speed (what the collector recorded)."""
+    from hjspar.wrappers.shield import safe_actions
+
+    meta = dataset.metadata
+    recorded = meta.get("track_fingerprint")
+    if recorded is not None and recorded != value.track.fingerprint:
+        raise ValueError(
+            f"relabel: the dataset was collected on track {meta.get('track')!r} (fingerprint "
+            f"{recorded[:12]}), the value is of {value.track.source!r} ({value.track.fingerprint[:12]})"
+        )
+    states = dataset["state"][:].astype(np.float64)
+    hj, safe = safe_actions(value, states, float(meta.get("creep_speed", 2.0)), creep_accel=0.3)
+    return hj.astype(np.float32), safe
+
+
+def _label_source(dataset: Any, value: Any, cfg: CriticPretrainConfig) -> dict[str, Any]:
+    """Which value the labels are from: the dataset's (recorded at collection) or a relabelling."""
+    if not cfg.relabel:
+        return {"from": "dataset", "value_preset": dataset.metadata.get("value_preset")}
+    params = value.params
+    return {"from": "relabelled", "value_preset": params.preset, "lookup": params.lookup}
 
 
 def _fit_dueling_critic(
