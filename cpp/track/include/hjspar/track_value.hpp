@@ -28,8 +28,8 @@ struct ValueSegment {
 
 // The answer for one world state.
 struct SafetyQuery {
-  double value;        // V(x); negative (unsafe) off every grid and above the grids' top speed
-  double gradient[4];  // dV/d(x, y, v, psi) in the world frame (0 where off the grid)
+  double value;        // V(x); negative (unsafe) off every grid and above the top speed (kOffGridUnsafe)
+  double gradient[4];  // dV/d(x, y, v, psi) in the world frame (0 where off the grid and unsafe)
   double steer, accel; // the optimal safe control, normalised to the simulator's [-1, 1]
   int segment;         // which segment answered, -1 if none
 };
