@@ -125,6 +125,73 @@ def test_the_disturbed_car_is_the_same_as_its_control_affine_form(accuracy: str)
     )
 
 
+PER_SPEED = {
+    "accel_disturbance_per_speed": (-0.05, 0.02),
+    "yaw_rate_disturbance_per_speed": (-0.01, 0.02),
+    "lateral_velocity_disturbance_per_speed": (-0.03, 0.03),
+}
+
+
+@pytest.mark.parametrize("accuracy", ["low", "very_high"])
+def test_bounds_that_grow_with_speed_are_the_control_affine_car_with_h_times_v(accuracy: str) -> None:
+    # d in |v| [lo, hi] is d = v e with e in [lo, hi] on this grid (v >= 0): H's columns times v.
+    grid, l = car_grid()
+    car = hjspar.dynamics.KinematicCar(WHEELBASE, ACCEL, STEER, **PER_SPEED)
+    assert car.disturbance_box(10.0) == ((-0.5, 0.2), (-0.1, 0.2), (-0.3, 0.3))
+    boxes = list(PER_SPEED.values())
+    affine = ControlAffine(
+        car_f,
+        car_G,
+        lambda x: car_H(x) * x[..., 2, None, None],
+        control_bounds=TAN_STEER,
+        disturbance_bounds=([b[0] for b in boxes], [b[1] for b in boxes]),
+    )
+    settings = hjspar.SolverSettings.with_accuracy(accuracy, dtype="float64")
+    robust = hjspar.solve(settings, car, grid, l, horizon=1.0)
+    np.testing.assert_allclose(
+        hjspar.solve(settings, affine, grid, l, horizon=1.0).values, robust.values, atol=1e-10
+    )
+    nominal = hjspar.solve(
+        settings, hjspar.dynamics.KinematicCar(WHEELBASE, ACCEL, STEER), grid, l, horizon=1.0
+    )
+    assert np.min(robust.values - nominal.values) < -0.1
+    states = grid.states().reshape(-1, 4)[::37]
+    costates = np.random.default_rng(1).normal(size=states.shape)
+    np.testing.assert_allclose(
+        car.hamiltonian(states, costates), affine.hamiltonian(states, costates), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        car.worst_disturbance(states, costates),
+        affine.worst_disturbance(states, costates) * states[:, 2:3],
+        atol=1e-12,
+    )
+    assert dynamics_round_trip(car) == car
+
+
+def dynamics_round_trip(car: hjspar.dynamics.KinematicCar) -> hjspar.dynamics.Dynamics:
+    d = car.to_dict()
+    assert d["params"]["yaw_rate_disturbance_per_speed"] == [-0.01, 0.02]
+    assert "accel_disturbance" not in d["params"]  # zero boxes stay out of the dict
+    return hjspar.dynamics.dynamics_from_dict(d)
+
+
+def test_an_accel_error_does_not_set_a_braked_car_at_rest_rolling() -> None:
+    car = hjspar.dynamics.KinematicCar(
+        WHEELBASE, ACCEL, STEER, speed_bounds=(0.0, 20.0), accel_disturbance=(-1.0, 2.0)
+    )
+    rest, moving, brake = (
+        np.array([[0.0, 0.0, 0.0, 0.0]]),
+        np.array([[0.0, 0.0, 5.0, 0.0]]),
+        [[ACCEL[0], 0.0]],
+    )
+    assert car.f(rest, brake, [[2.0, 0.0, 0.0]])[0, 2] == 0.0
+    assert car.f(moving, brake, [[2.0, 0.0, 0.0]])[0, 2] == ACCEL[0] + 2.0
+    slower = np.array([[0.0, 0.0, -1.0, 0.0]])  # dV/dv < 0: the disturbance would push the speed up
+    assert car.hamiltonian(rest, slower)[0] == 0.0  # at rest: neither the brake nor d_a moves it
+    assert car.hamiltonian(moving, slower)[0] == pytest.approx(-ACCEL[0] - 2.0)
+    np.testing.assert_array_equal(car.worst_disturbance(rest, slower), [[0.0, 0.0, 0.0]])
+
+
 def test_worst_disturbance_pushes_the_car_off_the_road() -> None:
     grid, l = car_grid()
     car = hjspar.dynamics.KinematicCar(WHEELBASE, ACCEL, STEER, **DISTURBANCE)

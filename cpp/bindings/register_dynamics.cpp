@@ -113,16 +113,29 @@ void register_dynamics(py::module_& m) {
           py::arg("speed_min"), py::arg("speed_max"))
       .def(
           "with_disturbance",
-          [](const KinematicCar& c, const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
-            return c.with_disturbance(lo.data(), hi.data());
+          [](const KinematicCar& c, const std::array<double, 3>& lo, const std::array<double, 3>& hi,
+             const std::array<double, 3>& lo_per_speed, const std::array<double, 3>& hi_per_speed) {
+            return c.with_disturbance(lo.data(), hi.data(), lo_per_speed.data(), hi_per_speed.data());
           },
-          py::arg("lo"), py::arg("hi"), "The same car with the disturbance box [lo, hi] of (d_a, d_psi, w).")
+          py::arg("lo"), py::arg("hi"), py::arg("lo_per_speed") = std::array<double, 3>{0, 0, 0},
+          py::arg("hi_per_speed") = std::array<double, 3>{0, 0, 0},
+          "The same car with the disturbance box [lo + |v| lo_per_speed, hi + |v| hi_per_speed] of (d_a, d_psi, w).")
       .def_property_readonly("disturbance_lo",
                              [](const KinematicCar& c) {
                                return std::array<double, 3>{c.accel_dist_min, c.yaw_dist_min, c.lateral_dist_min};
                              })
-      .def_property_readonly("disturbance_hi", [](const KinematicCar& c) {
-        return std::array<double, 3>{c.accel_dist_max, c.yaw_dist_max, c.lateral_dist_max};
+      .def_property_readonly("disturbance_hi",
+                             [](const KinematicCar& c) {
+                               return std::array<double, 3>{c.accel_dist_max, c.yaw_dist_max, c.lateral_dist_max};
+                             })
+      .def_property_readonly("disturbance_lo_per_speed",
+                             [](const KinematicCar& c) {
+                               return std::array<double, 3>{c.accel_dist_min_per_speed, c.yaw_dist_min_per_speed,
+                                                            c.lateral_dist_min_per_speed};
+                             })
+      .def_property_readonly("disturbance_hi_per_speed", [](const KinematicCar& c) {
+        return std::array<double, 3>{c.accel_dist_max_per_speed, c.yaw_dist_max_per_speed,
+                                     c.lateral_dist_max_per_speed};
       })
       .def_readonly("wheelbase", &KinematicCar::wheelbase)
       .def_readonly("accel_min", &KinematicCar::accel_min)

@@ -9,6 +9,7 @@ add_library(hjspar_solver STATIC
   src/solver_control_affine_5d.cpp
   src/solver_double_integrator.cpp
   src/solver_dubins_car.cpp
-  src/solver_kinematic_car.cpp)
+  src/solver_kinematic_car.cpp
+  src/solver_kinematic_car_disturbed.cpp)
 target_include_directories(hjspar_solver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hjspar_solver PUBLIC hjspar_options)

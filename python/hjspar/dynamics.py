@@ -161,8 +161,11 @@ class KinematicCar(Dynamics):
 
     The disturbance (d_a, d_psi, w), which minimises the value, is bounded by
     ``accel_disturbance`` (m/s^2, an error of v'), ``yaw_rate_disturbance`` (rad/s, an error of
-    psi') and ``lateral_velocity_disturbance`` (m/s, a sideways slip), each (lo, hi). All are zero
-    by default: the nominal car, whose values are exactly those of the car without them.
+    psi') and ``lateral_velocity_disturbance`` (m/s, a sideways slip), each (lo, hi). Each box may
+    grow with speed: the ``..._per_speed`` pairs add |v| times themselves to (lo, hi) (per m/s of
+    speed: 1/s for d_a, rad/m for d_psi, a curvature error, and rad for w, a sideslip angle), so
+    at speed v the box is (lo + |v| lo_per_speed, hi + |v| hi_per_speed). All are zero by default:
+    the nominal car, whose values are exactly those of the car without them.
     """
 
     wheelbase: float = 3.0
@@ -172,6 +175,9 @@ class KinematicCar(Dynamics):
     accel_disturbance: tuple[float, float] = (0.0, 0.0)
     yaw_rate_disturbance: tuple[float, float] = (0.0, 0.0)
     lateral_velocity_disturbance: tuple[float, float] = (0.0, 0.0)
+    accel_disturbance_per_speed: tuple[float, float] = (0.0, 0.0)
+    yaw_rate_disturbance_per_speed: tuple[float, float] = (0.0, 0.0)
+    lateral_velocity_disturbance_per_speed: tuple[float, float] = (0.0, 0.0)
     state_names: ClassVar[tuple[str, ...]] = ("x", "y", "v", "psi")
     control_names: ClassVar[tuple[str, ...]] = ("a", "delta")
     disturbance_names: ClassVar[tuple[str, ...]] = ("d_a", "d_psi", "w")
@@ -180,20 +186,37 @@ class KinematicCar(Dynamics):
         "yaw_rate_disturbance",
         "lateral_velocity_disturbance",
     )
+    _PER_SPEED: ClassVar[tuple[str, ...]] = (
+        "accel_disturbance_per_speed",
+        "yaw_rate_disturbance_per_speed",
+        "lateral_velocity_disturbance_per_speed",
+    )
 
     def __post_init__(self) -> None:
         _check_bounds("KinematicCar.accel_bounds", self.accel_bounds)
         _check_bounds("KinematicCar.steer_bounds", self.steer_bounds)
         if self.speed_bounds is not None:
             _check_bounds("KinematicCar.speed_bounds", self.speed_bounds)
-        for name in self._DISTURBANCES:
+        for name in self._DISTURBANCES + self._PER_SPEED:
             lo, hi = _check_bounds(f"KinematicCar.{name}", getattr(self, name))
             if not (math.isfinite(lo) and math.isfinite(hi)):
                 raise ValueError(f"KinematicCar.{name}: expected finite (lo, hi), got {getattr(self, name)}")
 
     @property
     def has_disturbance(self) -> bool:
-        return any(b != 0 for name in self._DISTURBANCES for b in getattr(self, name))
+        return any(b != 0 for name in self._DISTURBANCES + self._PER_SPEED for b in getattr(self, name))
+
+    def disturbance_box(self, speed: float) -> tuple[tuple[float, float], ...]:
+        """The (lo, hi) boxes of (d_a, d_psi, w) at ``speed`` (before the speed bounds' cut of d_a)."""
+        v = abs(float(speed))
+        return tuple(
+            (lo + v * s_lo, hi + v * s_hi)
+            for (lo, hi), (s_lo, s_hi) in zip(
+                (getattr(self, n) for n in self._DISTURBANCES),
+                (getattr(self, n) for n in self._PER_SPEED),
+                strict=True,
+            )
+        )
 
     @cached_property
     def core(self) -> Any:
@@ -208,13 +231,19 @@ class KinematicCar(Dynamics):
         if not self.has_disturbance:
             return car
         boxes = [tuple(float(b) for b in getattr(self, name)) for name in self._DISTURBANCES]
-        return car.with_disturbance([lo for lo, _ in boxes], [hi for _, hi in boxes])
+        slopes = [tuple(float(b) for b in getattr(self, name)) for name in self._PER_SPEED]
+        return car.with_disturbance(
+            [lo for lo, _ in boxes],
+            [hi for _, hi in boxes],
+            [lo for lo, _ in slopes],
+            [hi for _, hi in slopes],
+        )
 
     def to_dict(self) -> dict:
         """As the base class, without zero disturbance boxes: a nominal car's dict (and so its
         value files' metadata) is what it was before the car had a disturbance."""
         d = super().to_dict()
-        for name in self._DISTURBANCES:
+        for name in self._DISTURBANCES + self._PER_SPEED:
             if all(b == 0 for b in getattr(self, name)):
                 del d["params"][name]
         return d

@@ -140,15 +140,37 @@ struct DubinsCar {
 // The kinematic car of the SPAR paper (Eq. 7): state (x, y, v, psi), control (a, delta),
 //   x' = v cos(psi) - w sin(psi), y' = v sin(psi) + w cos(psi), v' = a + d_a, psi' = v tan(delta) / L + d_psi,
 // with a disturbance (d_a, d_psi, w) in a box: additive errors of v' and psi' and a lateral
-// velocity w (all zero by default, the nominal model). With speed bounds, braking is cut at
+// velocity w (all zero by default, the nominal model). Each bound may grow with speed: the box at
+// speed v is [lo + |v| lo_per_speed, hi + |v| hi_per_speed] (a yaw-rate error per m/s is a
+// curvature error, a lateral velocity per m/s a sideslip angle). With speed bounds, braking is cut at
 // v_min and throttle at v_max, and so is the disturbance's push past them, so v stays in range
-// (a car brakes to a stop; it does not reverse). Without them (+-inf) v' = a + d_a everywhere.
+// (a car brakes to a stop; it does not reverse); at v_min d_a is also at most max(0, its lo): an
+// error of the acceleration does not set a braked car at rest rolling. Without them (+-inf)
+// v' = a + d_a everywhere.
 //
 // kDisturbed = false is the same car with the disturbance terms compiled out: the solver runs it
 // when the box is zero (see with_solver_model), so nominal values are bit for bit what they were
 // before the model had a disturbance.
+namespace detail {
+// The growth of the kinematic car's disturbance box per m/s of |v| (1/s, rad/m, rad). The
+// nominal car (kDisturbed = false) has none as static zeros, so its layout, and the code the
+// solver's sweeps compile to, stay what they were before the box could grow with speed.
+template <bool kWithSlopes>
+struct DisturbanceSlopes {
+  double accel_dist_min_per_speed = 0, accel_dist_max_per_speed = 0;
+  double yaw_dist_min_per_speed = 0, yaw_dist_max_per_speed = 0;
+  double lateral_dist_min_per_speed = 0, lateral_dist_max_per_speed = 0;
+};
+template <>
+struct DisturbanceSlopes<false> {
+  static constexpr double accel_dist_min_per_speed = 0, accel_dist_max_per_speed = 0;
+  static constexpr double yaw_dist_min_per_speed = 0, yaw_dist_max_per_speed = 0;
+  static constexpr double lateral_dist_min_per_speed = 0, lateral_dist_max_per_speed = 0;
+};
+}  // namespace detail
+
 template <bool kDisturbed>
-struct BasicKinematicCar {
+struct BasicKinematicCar : detail::DisturbanceSlopes<kDisturbed> {
   static constexpr int kStateDim = 4;
   static constexpr int kControlDim = 2;
   static constexpr int kDisturbanceDim = 3;
@@ -162,6 +184,14 @@ struct BasicKinematicCar {
   double accel_dist_min = 0, accel_dist_max = 0;
   double yaw_dist_min = 0, yaw_dist_max = 0;
   double lateral_dist_min = 0, lateral_dist_max = 0;
+  // Their growth per m/s of |v| (detail::DisturbanceSlopes).
+  using Slopes = detail::DisturbanceSlopes<kDisturbed>;
+  using Slopes::accel_dist_max_per_speed;
+  using Slopes::accel_dist_min_per_speed;
+  using Slopes::lateral_dist_max_per_speed;
+  using Slopes::lateral_dist_min_per_speed;
+  using Slopes::yaw_dist_max_per_speed;
+  using Slopes::yaw_dist_min_per_speed;
 
   BasicKinematicCar(double wheelbase_, double accel_min_, double accel_max_, double steer_min_, double steer_max_,
                     double speed_min_ = -INFINITY, double speed_max_ = INFINITY)
@@ -183,23 +213,50 @@ struct BasicKinematicCar {
         speed_max(other.speed_max), tan_steer_min(other.tan_steer_min), tan_steer_max(other.tan_steer_max),
         accel_dist_min(other.accel_dist_min), accel_dist_max(other.accel_dist_max),
         yaw_dist_min(other.yaw_dist_min), yaw_dist_max(other.yaw_dist_max),
-        lateral_dist_min(other.lateral_dist_min), lateral_dist_max(other.lateral_dist_max) {}
+        lateral_dist_min(other.lateral_dist_min), lateral_dist_max(other.lateral_dist_max) {
+    if constexpr (kDisturbed) {
+      this->accel_dist_min_per_speed = other.accel_dist_min_per_speed;
+      this->accel_dist_max_per_speed = other.accel_dist_max_per_speed;
+      this->yaw_dist_min_per_speed = other.yaw_dist_min_per_speed;
+      this->yaw_dist_max_per_speed = other.yaw_dist_max_per_speed;
+      this->lateral_dist_min_per_speed = other.lateral_dist_min_per_speed;
+      this->lateral_dist_max_per_speed = other.lateral_dist_max_per_speed;
+    }
+  }
 
-  // The same car with the disturbance box [lo, hi] of (d_a, d_psi, w).
-  BasicKinematicCar with_disturbance(const double* lo, const double* hi) const {
+  // The same car with the disturbance box [lo, hi] of (d_a, d_psi, w), growing by
+  // [lo_per_speed, hi_per_speed] per m/s of |v| (null: constant boxes).
+  BasicKinematicCar with_disturbance(const double* lo, const double* hi, const double* lo_per_speed = nullptr,
+                                     const double* hi_per_speed = nullptr) const {
     const char* names[3] = {"accel_disturbance", "yaw_rate_disturbance", "lateral_velocity_disturbance"};
-    for (int i = 0; i < 3; ++i)
+    const double zero[3] = {0, 0, 0};
+    const double* slo = lo_per_speed ? lo_per_speed : zero;
+    const double* shi = hi_per_speed ? hi_per_speed : zero;
+    for (int i = 0; i < 3; ++i) {
       detail::require(std::isfinite(lo[i]) && std::isfinite(hi[i]) && lo[i] <= hi[i],
                       std::string("KinematicCar: ") + names[i] + " must be finite with lo <= hi");
+      detail::require(std::isfinite(slo[i]) && std::isfinite(shi[i]) && slo[i] <= shi[i],
+                      std::string("KinematicCar: ") + names[i] + "_per_speed must be finite with lo <= hi");
+    }
     BasicKinematicCar car = *this;
     car.accel_dist_min = lo[0], car.accel_dist_max = hi[0];
     car.yaw_dist_min = lo[1], car.yaw_dist_max = hi[1];
     car.lateral_dist_min = lo[2], car.lateral_dist_max = hi[2];
+    if constexpr (kDisturbed) {
+      car.accel_dist_min_per_speed = slo[0], car.accel_dist_max_per_speed = shi[0];
+      car.yaw_dist_min_per_speed = slo[1], car.yaw_dist_max_per_speed = shi[1];
+      car.lateral_dist_min_per_speed = slo[2], car.lateral_dist_max_per_speed = shi[2];
+    } else {
+      for (int i = 0; i < 3; ++i)
+        detail::require(slo[i] == 0 && shi[i] == 0, "KinematicCar: the nominal car has no disturbance");
+    }
     return car;
   }
   bool has_disturbance() const {
     return accel_dist_min != 0 || accel_dist_max != 0 || yaw_dist_min != 0 || yaw_dist_max != 0 ||
-           lateral_dist_min != 0 || lateral_dist_max != 0;
+           lateral_dist_min != 0 || lateral_dist_max != 0 || accel_dist_min_per_speed != 0 ||
+           accel_dist_max_per_speed != 0 || yaw_dist_min_per_speed != 0 || yaw_dist_max_per_speed != 0 ||
+           lateral_dist_min_per_speed != 0 || lateral_dist_max_per_speed != 0;
   }
   // The acceleration bounds at speed v (cut at the speed limits), and the same for d_a.
   template <class T>
@@ -207,9 +264,25 @@ struct BasicKinematicCar {
   template <class T>
   T accel_hi(T v) const { return v >= T(speed_max) ? std::min(T(0), T(accel_max)) : T(accel_max); }
   template <class T>
-  T accel_dist_lo(T v) const { return v <= T(speed_min) ? std::max(T(0), T(accel_dist_min)) : T(accel_dist_min); }
+  T accel_dist_lo(T v) const {
+    const T lo = T(accel_dist_min) + std::abs(v) * T(accel_dist_min_per_speed);
+    return v <= T(speed_min) ? std::max(T(0), lo) : lo;
+  }
   template <class T>
-  T accel_dist_hi(T v) const { return v >= T(speed_max) ? std::min(T(0), T(accel_dist_max)) : T(accel_dist_max); }
+  T accel_dist_hi(T v) const {
+    const T hi = T(accel_dist_max) + std::abs(v) * T(accel_dist_max_per_speed);
+    if (v <= T(speed_min)) return std::max(T(0), T(accel_dist_min));  // at rest: no push forward either
+    return v >= T(speed_max) ? std::min(T(0), hi) : hi;
+  }
+  // The yaw-rate and lateral-velocity boxes at speed v.
+  template <class T>
+  T yaw_dist_lo(T v) const { return T(yaw_dist_min) + std::abs(v) * T(yaw_dist_min_per_speed); }
+  template <class T>
+  T yaw_dist_hi(T v) const { return T(yaw_dist_max) + std::abs(v) * T(yaw_dist_max_per_speed); }
+  template <class T>
+  T lateral_dist_lo(T v) const { return T(lateral_dist_min) + std::abs(v) * T(lateral_dist_min_per_speed); }
+  template <class T>
+  T lateral_dist_hi(T v) const { return T(lateral_dist_max) + std::abs(v) * T(lateral_dist_max_per_speed); }
 
   template <class S, class P>
   value_t<S> hamiltonian(const S& x, const P& p) const {
@@ -223,8 +296,8 @@ struct BasicKinematicCar {
     } else {
       const T lateral = x.cos(3) * p[1] - x.sin(3) * p[0];
       return nominal + detail::worst_case(p[2], accel_dist_lo(v), accel_dist_hi(v)) +
-             detail::worst_case(p[3], T(yaw_dist_min), T(yaw_dist_max)) +
-             detail::worst_case(lateral, T(lateral_dist_min), T(lateral_dist_max));
+             detail::worst_case(p[3], yaw_dist_lo(v), yaw_dist_hi(v)) +
+             detail::worst_case(lateral, lateral_dist_lo(v), lateral_dist_hi(v));
     }
   }
   // dH/dp_v is the optimal acceleration plus the worst d_a and dH/dp_psi the optimal yaw gain
@@ -241,11 +314,11 @@ struct BasicKinematicCar {
     const T q_lo = std::min(v * p_lo[3], v * p_hi[3]), q_hi = std::max(v * p_lo[3], v * p_hi[3]);
     alpha[3] = std::abs(v) / T(wheelbase) * detail::max_abs_bang_bang(q_lo, q_hi, T(tan_steer_min), T(tan_steer_max));
     if constexpr (kDisturbed) {
-      const T lateral = std::max(std::abs(T(lateral_dist_min)), std::abs(T(lateral_dist_max)));
+      const T lateral = std::max(std::abs(lateral_dist_lo(v)), std::abs(lateral_dist_hi(v)));
       alpha[0] += lateral * std::abs(x.sin(3));
       alpha[1] += lateral * std::abs(x.cos(3));
       alpha[2] += detail::max_abs_bang_bang(p_lo[2], p_hi[2], accel_dist_hi(v), accel_dist_lo(v));
-      alpha[3] += detail::max_abs_bang_bang(p_lo[3], p_hi[3], T(yaw_dist_max), T(yaw_dist_min));
+      alpha[3] += detail::max_abs_bang_bang(p_lo[3], p_hi[3], yaw_dist_hi(v), yaw_dist_lo(v));
     }
   }
   // Eq. 7: brake when dV/dv <= 0, else full throttle; steer to the side that raises V.
@@ -260,8 +333,8 @@ struct BasicKinematicCar {
   void worst_disturbance(const S& x, const T* p, T* d) const {
     const T v = x.x(2);
     d[0] = detail::worst_case_argmin(p[2], accel_dist_lo(v), accel_dist_hi(v));
-    d[1] = detail::worst_case_argmin(p[3], T(yaw_dist_min), T(yaw_dist_max));
-    d[2] = detail::worst_case_argmin(x.cos(3) * p[1] - x.sin(3) * p[0], T(lateral_dist_min), T(lateral_dist_max));
+    d[1] = detail::worst_case_argmin(p[3], yaw_dist_lo(v), yaw_dist_hi(v));
+    d[2] = detail::worst_case_argmin(x.cos(3) * p[1] - x.sin(3) * p[0], lateral_dist_lo(v), lateral_dist_hi(v));
   }
   template <class T, class S>
   void dynamics(const S& x, const T* u, T* dxdt) const {
@@ -276,7 +349,7 @@ struct BasicKinematicCar {
     dynamics(x, u, dxdt);
     const T v = x.x(2);
     T d_a = d[0];  // cut at the speed limits, like the throttle and brake
-    if (v <= T(speed_min)) d_a = std::max(d_a, T(0));
+    if (v <= T(speed_min)) d_a = std::clamp(d_a, T(0), accel_dist_hi(v));
     if (v >= T(speed_max)) d_a = std::min(d_a, T(0));
     dxdt[0] -= d[2] * x.sin(3);
     dxdt[1] += d[2] * x.cos(3);
