@@ -39,3 +39,22 @@ def oval_value_file(oval: hjspar.Track, tmp_path_factory: pytest.TempPathFactory
 @pytest.fixture(scope="session")
 def oval_value(oval_value_file: Path) -> hjspar.TrackValue:
     return hjspar.load_track_value(oval_value_file)
+
+
+# A tiny oval solve for hjspar-solve (2 m cells, 5 speeds up to 16 m/s, 8 headings): seconds.
+TINY = ["--preset", "coarse", "--speed-max", "16", "--speed-nodes", "5", "--heading-nodes", "8"]
+# Without an accel disturbance the braking, and so every segment's grid, is the nominal one.
+TINY_DISTURBANCE = "yaw_rate_per_speed=0.03,lateral_velocity_per_speed=0.05"
+
+
+@pytest.fixture(scope="session")
+def tiny_robust_values(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The oval at TINY, nominal and against TINY_DISTURBANCE (value files)."""
+    from hjspar.cli import solve as solve_cli
+
+    folder = tmp_path_factory.mktemp("robust")
+    oval = str(tracks.bundled("oval"))
+    nominal, robust = folder / "nominal.hjv", folder / "robust.hjv"
+    assert solve_cli.main([oval, "-o", str(nominal), *TINY]) == 0
+    assert solve_cli.main([oval, "-o", str(robust), *TINY, "--disturbance", TINY_DISTURBANCE]) == 0
+    return nominal, robust

@@ -33,6 +33,9 @@ class SolveParams:
 
     The nominal model is the paper's kinematic car (Eq. 7) with hjspar's shared constants
     (``hjspar.vehicle``): wheelbase 3 m, acceleration [-16, 6] m/s^2, full lock 0.35 rad.
+    ``disturbance`` (empty: the nominal car) maps :class:`~hjspar.dynamics.KinematicCar`'s
+    disturbance fields (``accel_disturbance``, ``yaw_rate_disturbance_per_speed``, ...) to their
+    (lo, hi) bounds: the robust car every segment is solved against (``hjspar.disturbance``).
     """
 
     preset: str = "custom"
@@ -52,6 +55,7 @@ class SolveParams:
     wheelbase: float = vehicle.WHEELBASE
     accel_bounds: tuple[float, float] = (vehicle.ACCEL_MIN, vehicle.ACCEL_MAX)
     steer_bounds: tuple[float, float] = (-vehicle.MAX_STEER, vehicle.MAX_STEER)
+    disturbance: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         positive = ("cell_size", "speed_max", "core_length", "max_horizon", "convergence_tolerance")
@@ -85,15 +89,40 @@ class SolveParams:
                 f"SolveParams.steer_bounds: expected wheel angles -pi/2 < lo < hi < pi/2 rad, got "
                 f"{self.steer_bounds}"
             )
+        self._check_disturbance()
+
+    def _check_disturbance(self) -> None:
+        known = KinematicCar._DISTURBANCES + KinematicCar._PER_SPEED
+        unknown = sorted(set(self.disturbance) - set(known))
+        if unknown:
+            raise ValueError(
+                f"SolveParams.disturbance: unknown bound {unknown[0]!r}; known: {', '.join(known)}"
+            )
+        _ = self.dynamics  # checks every box (KinematicCar raises naming the bad one)
+        if self.braking < 0.1 * abs(self.accel_bounds[0]):
+            raise ValueError(
+                f"SolveParams.disturbance: at {self.speed_max:g} m/s the accel disturbance leaves "
+                f"{self.braking:.2f} m/s^2 of the car's {abs(self.accel_bounds[0]):g} m/s^2 braking; "
+                "expected at least a tenth of it (the overlap is the stopping distance)"
+            )
 
     @property
     def dynamics(self) -> KinematicCar:
+        boxes = {name: (float(lo), float(hi)) for name, (lo, hi) in self.disturbance.items()}
         return KinematicCar(
             wheelbase=self.wheelbase,
             accel_bounds=tuple(self.accel_bounds),  # type: ignore[arg-type]
             steer_bounds=tuple(self.steer_bounds),  # type: ignore[arg-type]
             speed_bounds=(0.0, self.speed_max),
+            **boxes,  # type: ignore[arg-type]
         )
+
+    @property
+    def braking(self) -> float:
+        """The deceleration the car is sure of at top speed: full braking less the largest
+        accel disturbance (``-accel_bounds[0]`` for the nominal car)."""
+        worst = max(0.0, self.dynamics.disturbance_box(self.speed_max)[0][1])
+        return abs(self.accel_bounds[0]) - worst
 
     @property
     def settings(self) -> SolverSettings:
@@ -110,19 +139,25 @@ class SolveParams:
         answered: its stopping distance must fit in the upstream stretch of the grid. Faster
         backward states are outside what the grids know (unsafe at lookup), exactly as forward
         states would be without the downstream overlap."""
-        return math.sqrt(2.0 * abs(self.accel_bounds[0]) * self.upstream)
+        return math.sqrt(2.0 * max(self.braking, 0.0) * self.upstream)
 
     @property
     def downstream(self) -> float:
         """The overlap actually used: by default the stopping distance at top speed plus a cell."""
         if self.overlap is not None:
             return self.overlap
-        return stopping_distance(self.speed_max, self.accel_bounds[0]) + self.cell_size
+        return stopping_distance(self.speed_max, -self.braking) + self.cell_size
 
     def to_dict(self) -> dict:
+        """As a JSON object; without ``disturbance`` for the nominal car, so its files and
+        partial solves read as they did before solves had a disturbance."""
         d = dataclasses.asdict(self)
         d["accel_bounds"] = list(self.accel_bounds)
         d["steer_bounds"] = list(self.steer_bounds)
+        if self.disturbance:
+            d["disturbance"] = {k: list(v) for k, v in self.disturbance.items()}
+        else:
+            del d["disturbance"]
         return d
 
     @classmethod
@@ -130,7 +165,16 @@ class SolveParams:
         d = dict(d)
         d["accel_bounds"] = tuple(d["accel_bounds"])
         d["steer_bounds"] = tuple(d["steer_bounds"])
+        d["disturbance"] = {str(k): tuple(v) for k, v in d.get("disturbance", {}).items()}
         return cls(**d)
+
+    def describe_disturbance(self) -> str:
+        """One line: the disturbance bounds, or "none (the nominal car)"."""
+        if not self.disturbance:
+            return "none (the nominal car)"
+        return ", ".join(
+            f"{k.replace('_disturbance', '')} [{lo:g}, {hi:g}]" for k, (lo, hi) in self.disturbance.items()
+        )
 
 
 def stopping_distance(speed: float, accel_min: float) -> float:

@@ -61,6 +61,10 @@ class SolvePlan:
         tan_max = math.tan(max(abs(b) for b in p.steer_bounds))
         rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
         rate += p.speed_max * tan_max / p.wheelbase / dpsi
+        if p.disturbance:  # the disturbance's share of the dissipation, at its largest (top speed)
+            (a_lo, a_hi), (y_lo, y_hi), (w_lo, w_hi) = p.dynamics.disturbance_box(p.speed_max)
+            rate += max(abs(w_lo), abs(w_hi)) * (1 / dx + 1 / dy)
+            rate += max(abs(a_lo), abs(a_hi)) / dv + max(abs(y_lo), abs(y_hi)) / dpsi
         return p.settings.cfl / rate
 
     def horizon_seconds(self) -> float:
@@ -91,6 +95,7 @@ class SolvePlan:
             f"preset     {p.preset}: cells {p.cell_size} m, "
             f"speed 0-{p.speed_max:g} m/s in {p.speed_nodes} nodes, heading {p.heading_nodes} nodes, "
             f"scheme {p.accuracy}, " + ("to convergence" if p.horizon is None else f"horizon {p.horizon} s"),
+            f"disturbance {p.describe_disturbance()}",
             f"segments   {len(self.segments)} cores of {self.track.length / len(self.segments):.1f} m, "
             f"{p.upstream:g} m upstream and {p.downstream:.1f} m downstream overlap (stopping distance)",
             f"grids      {min(shapes)} .. {max(shapes)} (x, y, v, psi), spacing "

@@ -155,7 +155,7 @@ class TrackValue:
     def __repr__(self) -> str:
         return (
             f"TrackValue({self.track.source!r}, {len(self.segments)} segments, {self.cells:,} cells, "
-            f"preset {self.params.preset!r})"
+            f"preset {self.params.preset!r}, disturbance {self.params.describe_disturbance()})"
         )
 
 

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from hjspar._native import core
+from hjspar.disturbance import parse_disturbance
 from hjspar.segments import PRESETS, SolveParams
 from hjspar.track import Track
 from hjspar.track_solve import check_memory, check_output, make_plan, parse_size, solve_track
@@ -55,6 +56,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--accel-min", type=float, help="nominal braking bound, m/s^2 (negative)")
     p.add_argument("--accel-max", type=float, help="nominal throttle bound, m/s^2")
     p.add_argument("--steer-max", type=float, help="nominal full-lock front wheel angle, rad")
+    p.add_argument(
+        "--disturbance",
+        metavar="FILE_OR_BOUNDS",
+        help="solve against a bounded disturbance (a robust value): a JSON file (bench/model_gap.py "
+        "--bounds-out) or inline bounds, e.g. accel=0.5,yaw_rate=0.1,lateral_velocity=0.3 (each b "
+        "for [-b, b], or lo:hi; *_per_speed for growth per m/s); recorded in the value file",
+    )
     for name, (kind, text) in _OVERRIDES.items():
         p.add_argument("--" + name.replace("_", "-"), type=kind, help=text)
     return p
@@ -73,6 +81,8 @@ def params_from_args(args: argparse.Namespace) -> SolveParams:
         changes["steer_bounds"] = (-args.steer_max, args.steer_max)
     if changes:
         changes["preset"] = f"{args.preset}+custom"
+    if args.disturbance is not None:  # recorded on its own, beside the preset
+        changes["disturbance"] = parse_disturbance(args.disturbance)
     return dataclasses.replace(base, **changes)
 
 
