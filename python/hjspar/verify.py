@@ -1,20 +1,31 @@
-"""Closed-loop checks of a circuit value on the nominal model it was computed for.
+"""Closed-loop checks of a circuit value: the shield around a random driver, from random starts.
 
-With the nominal kinematic car itself as the plant, the HJ safety controller applied whenever
-V < margin must keep any policy on the track: the check the issue asks for, and a consistency
-test of solver, segment stitching and lookup together.
+With the nominal kinematic car itself as the plant (``dynamics="nominal"``), the HJ safety
+controller applied whenever V < margin must keep any policy on the track: the check the issue
+asks for, and a consistency test of solver, segment stitching and lookup together. With the
+simulator's ``dynamic`` car as the plant (``dynamics="dynamic"``: tyre slip, a lagged,
+rate-limited steering actuator) it measures what the model gap costs: the check a robust value
+(``hjspar-solve --disturbance``) is made to pass.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
 from hjspar import vehicle
+from hjspar._native import core
 from hjspar.track_value import TrackValue
 
-__all__ = ["ShieldedLaps", "shielded_nominal_laps", "random_states_above"]
+__all__ = ["DYNAMICS", "ShieldedLaps", "shielded_laps", "shielded_nominal_laps", "random_states_above"]
+
+DYNAMICS = ("nominal", "dynamic")
+
+# One control period of a batch of cars: (indices of the active runs, their states (n, 4), the
+# normalised actions (n, 2)) -> the states after it and the smallest l seen per car during it.
+Plant = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -35,8 +46,16 @@ def random_states_above(value: TrackValue, margin: float, count: int, rng: np.ra
     and heading (within 45 degrees of the track's direction)."""
     track, params = value.track, value.params
     chosen: list[np.ndarray] = []
+    tried = 0
     while sum(len(c) for c in chosen) < count:
         n = 4 * count
+        tried += n
+        if tried > 1000 * count:  # V < margin almost everywhere: say so instead of sampling forever
+            found = sum(len(c) for c in chosen)
+            raise ValueError(
+                f"only {found} of {tried:,} random on-track states have V >= {margin:g} m; "
+                "the value is too conservative for this margin (try a smaller one)"
+            )
         s = rng.uniform(0, track.length, n)
         w = track.widths(s)
         lateral = rng.uniform(-w.right, w.left)
@@ -54,22 +73,69 @@ def random_states_above(value: TrackValue, margin: float, count: int, rng: np.ra
     return np.concatenate(chosen)[:count]
 
 
-def shielded_nominal_laps(
+def _nominal_plant(value: TrackValue, substeps: int) -> Plant:
+    """The value's own model, RK4 with the control held over the period, l checked per sub-step."""
+    track, dyn = value.track, value.params.dynamics
+    dt = vehicle.CONTROL_PERIOD / substeps
+
+    def step(_: np.ndarray, s_now: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        controls = vehicle.scale_action(u)[:, ::-1]  # [steer rad, accel] -> the model's [a, delta]
+        worst = np.full(len(s_now), np.inf)
+        for _ in range(substeps):
+            k1 = dyn.f(s_now, controls)
+            k2 = dyn.f(s_now + 0.5 * dt * k1, controls)
+            k3 = dyn.f(s_now + 0.5 * dt * k2, controls)
+            k4 = dyn.f(s_now + dt * k3, controls)
+            s_now = s_now + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s_now[:, 2] = np.clip(s_now[:, 2], 0.0, value.params.speed_max)
+            worst = np.minimum(worst, track.signed_distance(s_now[:, :2]))
+        return s_now, worst
+
+    return step
+
+
+def _dynamic_plant(value: TrackValue, starts: np.ndarray) -> Plant:
+    """The simulator's dynamic car, one per run, placed at its start rolling straight ahead with
+    the wheels straight; l is checked once per control period (the simulator's step)."""
+    cars = []
+    for x, y, v, psi in starts:
+        car = core.sim.Car("dynamic")
+        car.reset(float(x), float(y), float(psi), float(v))
+        cars.append(car)
+    track = value.track
+
+    def step(idx: np.ndarray, _: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = np.empty((len(idx), 4))
+        for row, (i, (steer, accel)) in enumerate(zip(idx, u.astype(np.float64), strict=True)):
+            car = cars[i]
+            car.step(float(np.clip(steer, -1, 1)), float(np.clip(accel, -1, 1)))
+            st = car.state
+            out[row] = (st.x, st.y, st.speed, st.psi)
+        return out, track.signed_distance(out[:, :2])
+
+    return step
+
+
+def shielded_laps(
     value: TrackValue,
     margin: float,
     runs: int = 200,
     seed: int = 0,
     max_steps: int = 20_000,
+    dynamics: str = "nominal",
     substeps: int = 5,
 ) -> ShieldedLaps:
-    """Drives `runs` nominal cars from random states with V >= margin, each for one lap of
-    progress (or `max_steps` control periods), with a random policy (L2R's exploration range:
-    steer in [-1, 1], accel in [-0.125, 1]) overridden by the optimal safe control whenever
-    V < margin."""
+    """Drives `runs` cars from random states with V >= margin, each for one lap of progress (or
+    `max_steps` control periods), with a random policy (L2R's exploration range: steer in
+    [-1, 1], accel in [-0.125, 1]) overridden by the optimal safe control whenever V < margin.
+    ``dynamics``: "nominal" (the value's own model, RK4 with `substeps` per period) or
+    "dynamic" (the simulator's dynamic car)."""
+    if dynamics not in DYNAMICS:
+        raise ValueError(f"dynamics: expected one of {', '.join(DYNAMICS)}, got {dynamics!r}")
     rng = np.random.default_rng(seed)
-    track, dyn = value.track, value.params.dynamics
-    dt = vehicle.CONTROL_PERIOD / substeps
+    track = value.track
     states = random_states_above(value, margin, runs, rng)
+    plant = _nominal_plant(value, substeps) if dynamics == "nominal" else _dynamic_plant(value, states)
     start_s = track.project(states[:, :2]).s
     progress = np.zeros(runs)
     last_s = start_s.copy()
@@ -90,17 +156,9 @@ def shielded_nominal_laps(
         u[unsafe] = safe_u[unsafe]
         shield_steps += int(unsafe.sum())
         total_steps += len(s_now)
-        controls = vehicle.scale_action(u)[:, ::-1]  # [steer rad, accel] -> the model's [a, delta]
-        for _ in range(substeps):  # RK4 with the control held over the period
-            k1 = dyn.f(s_now, controls)
-            k2 = dyn.f(s_now + 0.5 * dt * k1, controls)
-            k3 = dyn.f(s_now + 0.5 * dt * k2, controls)
-            k4 = dyn.f(s_now + dt * k3, controls)
-            s_now = s_now + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            s_now[:, 2] = np.clip(s_now[:, 2], 0.0, value.params.speed_max)
-            l_now = track.signed_distance(s_now[:, :2])
-            worst = min(worst, float(l_now.min()))
-            left[idx[l_now < 0]] = True
+        s_now, l_min = plant(idx, s_now, u)
+        worst = min(worst, float(l_min.min()))
+        left[idx[l_min < 0]] = True
         states[idx] = s_now
         s_proj = track.project(s_now[:, :2]).s
         ds = np.mod(s_proj - last_s[idx] + track.length / 2, track.length) - track.length / 2
@@ -117,9 +175,24 @@ def shielded_nominal_laps(
     )
 
 
+def shielded_nominal_laps(
+    value: TrackValue,
+    margin: float,
+    runs: int = 200,
+    seed: int = 0,
+    max_steps: int = 20_000,
+    substeps: int = 5,
+) -> ShieldedLaps:
+    """:func:`shielded_laps` on the value's own nominal model."""
+    return shielded_laps(value, margin, runs, seed, max_steps, "nominal", substeps)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m hjspar.verify VALUE.hjv --margin 2``: the shielded nominal-car check."""
+    """``python -m hjspar.verify VALUE.hjv --margin 2 [--dynamics dynamic]``: the shield around a
+    random driver from random starts, on the nominal car (the value's model) or the simulator's
+    dynamic car."""
     import argparse
+    import sys
 
     from hjspar.track_value import load_track_value
 
@@ -129,12 +202,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-steps", type=int, default=20_000, help="control periods (0.1 s) per run")
-    args = p.parse_args(argv)
-    result = shielded_nominal_laps(
-        load_track_value(args.value), args.margin, args.runs, args.seed, args.max_steps
+    p.add_argument(
+        "--dynamics",
+        choices=DYNAMICS,
+        default="nominal",
+        help="the plant: the value's own nominal model (default) or the simulator's dynamic car",
     )
+    args = p.parse_args(argv)
+    try:
+        if args.runs < 1 or args.max_steps < 1:
+            raise ValueError(f"--runs and --max-steps must be >= 1, got {args.runs} and {args.max_steps}")
+        value = load_track_value(args.value)
+    except ValueError as err:
+        print(f"hjspar.verify: error: {err}", file=sys.stderr)
+        return 2
+    print(f"{value!r}", flush=True)
+    result = shielded_laps(value, args.margin, args.runs, args.seed, args.max_steps, args.dynamics)
     print(
-        f"{result.runs} runs at margin {args.margin} m: stayed on track {100 * result.stayed_on_track:.1f}% "
+        f"{args.dynamics} car, {result.runs} runs at margin {args.margin} m: stayed on track "
+        f"{100 * result.stayed_on_track:.1f}% "
         f"({result.left_track} left), full laps {result.completed}, shield active on "
         f"{100 * result.interventions:.1f}% of steps, closest approach to an edge {result.worst_l:.2f} m"
     )
