@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from hjspar.cli.sweep import main as sweep_main
-from hjspar.experiments.margin_sweep import CSV_COLUMNS, parse_margins
+from hjspar.experiments.margin_sweep import CSV_COLUMNS, parse_margins, summary_table
 
 ISSUE_COLUMNS = ("margin", "seed", "ECP", "AATS", "interventions_per_km", "violations_per_km")
 
@@ -57,3 +57,11 @@ def test_the_sweep_refuses_results_of_other_settings(tmp_path: Path, oval_value_
 def test_a_missing_value_file_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     code = sweep_main(["--track", "oval", "--value", str(tmp_path / "no.hjv"), "-o", str(tmp_path / "s")])
     assert code == 2 and "no such file" in capsys.readouterr().err
+
+
+def test_a_zero_rate_is_a_number_in_the_table() -> None:
+    # A lap without a violation has violations_per_km 0.0: the mean is 0.0, not "n/a".
+    row = {k: 0.0 for k in CSV_COLUMNS} | {"margin": 3.5, "seed": 0, "ECP": 100.0, "termination": "success"}
+    assert "| 3.5 | 1 | 100.0 +- 0.0 |" in summary_table([row])
+    assert "n/a" not in summary_table([row])
+    assert "n/a" in summary_table([{**row, "intervention_events_per_km": ""}])  # older rows lack it

@@ -223,6 +223,11 @@ def _group(rows: Sequence[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
     return groups
 
 
+def _number(value: Any) -> float:
+    """A CSV cell or a row's value as a float; NaN where there is none (older rows lack some)."""
+    return math.nan if value is None or value == "" else float(value)
+
+
 def summary_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table: per margin, mean +- std over seeds, laps completed, how episodes ended."""
     lines = [
@@ -233,7 +238,7 @@ def summary_table(rows: Sequence[dict[str, Any]]) -> str:
     for margin, group in _group(rows).items():
 
         def stat(key: str, group: list[dict[str, Any]] = group) -> str:
-            values = np.array([float(r.get(key) or "nan") for r in group])  # older rows lack events
+            values = np.array([_number(r.get(key)) for r in group])  # older rows lack events
             values = values[np.isfinite(values)]
             return f"{values.mean():.1f} +- {values.std():.1f}" if values.size else "n/a"
 
