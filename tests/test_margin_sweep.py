@@ -65,3 +65,11 @@ def test_the_table_shows_a_measured_zero_and_marks_a_missing_column() -> None:
     line = summary_table(rows).splitlines()[-1]
     assert "| 0.0 +- 0.0 | 2/2 |" in line  # violations: the one measured zero, not n/a
     assert "| n/a |" in line  # intervention events: in neither row
+
+
+def test_a_zero_rate_is_a_number_in_the_table() -> None:
+    # A lap without a violation has violations_per_km 0.0: the mean is 0.0, not "n/a".
+    row = {k: 0.0 for k in CSV_COLUMNS} | {"margin": 3.5, "seed": 0, "ECP": 100.0, "termination": "success"}
+    assert "| 3.5 | 1 | 100.0 +- 0.0 |" in summary_table([row])
+    assert "n/a" not in summary_table([row])
+    assert "n/a" in summary_table([{**row, "intervention_events_per_km": ""}])  # older rows lack it

@@ -63,7 +63,12 @@ class SolvePlan:
         for seg in self.segments:
             dx, dy, dv, dpsi = seg.grid.spacing
             rate = p.speed_max / dx + p.speed_max / dy + max(abs(a) for a in p.accel_bounds) / dv
-            rates.append(rate + p.speed_max * tan_max / p.wheelbase / dpsi)
+            rate += p.speed_max * tan_max / p.wheelbase / dpsi
+            if p.disturbance:  # the disturbance's share of the dissipation, at its largest (top speed)
+                (a_lo, a_hi), (y_lo, y_hi), (w_lo, w_hi) = p.dynamics.disturbance_box(p.speed_max)
+                rate += max(abs(w_lo), abs(w_hi)) * (1 / dx + 1 / dy)
+                rate += max(abs(a_lo), abs(a_hi)) / dv + max(abs(y_lo), abs(y_hi)) / dpsi
+            rates.append(rate)
         return p.settings.cfl / max(rates)
 
     def horizon_seconds(self) -> float:
@@ -102,6 +107,7 @@ class SolvePlan:
             + f"speed 0-{p.speed_max:g} m/s in {p.speed_nodes} nodes, heading {p.heading_nodes} nodes "
             f"({heading}), lookup {p.lookup}, steering +-{p.steer_bounds[1]:.3f} rad, "
             f"scheme {p.accuracy}, " + ("to convergence" if p.horizon is None else f"horizon {p.horizon} s"),
+            f"disturbance {p.describe_disturbance()}",
             f"segments   {len(self.segments)} cores of {self.track.length / len(self.segments):.1f} m, "
             f"{p.upstream:g} m upstream and {p.downstream:.1f} m downstream overlap"
             + (" (stopping distance)" if p.overlap is None else ""),
