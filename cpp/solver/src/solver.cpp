@@ -14,7 +14,16 @@ int64_t solver_scratch_bytes(const Grid& grid, int element_size, int threads) {
   for (int k = 0; k + 1 < grid.ndim(); ++k) carry_lines += grid.strides()[k] / n_last;
   const int64_t line_elements =
       (n_pad + 8 + 6) + 9 * n_pad + 2 * (8 + grid.ndim() * block) + grid.ndim() * block + n_pad + carry_lines * n_pad;
-  return 4 * (grid.size() + 16) * element_size + threads * line_elements * element_size;
+  // The plane sweep (first order, global Lax-Friedrichs; solver_impl.hpp's plane_sweep.hpp) pads
+  // the three value buffers by 2 n_last + 8 on each side, keeps tables of 6 + 2 + ndim entries per
+  // node of the plane of the last two axes, and per thread up to 2 (ndim - 2) + 2 ghost planes.
+  const int64_t pad = 2 * n_last + 8;
+  int64_t plane_elements = 0;
+  if (grid.ndim() >= 3) {
+    const int64_t plane = grid.shape()[grid.ndim() - 2] * n_last;
+    plane_elements = (8 + grid.ndim()) * (plane + 8) + threads * (2 * (grid.ndim() - 2) + 2) * plane;
+  }
+  return (4 * (grid.size() + 16) + 6 * pad + plane_elements) * element_size + threads * line_elements * element_size;
 }
 
 }  // namespace hjspar

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <stdexcept>
 #include <type_traits>
 #include <vector>
@@ -41,6 +42,20 @@ constexpr bool kIsLineWise = IsLineWise<Dyn>::value;
 constexpr int64_t kLanes = 8;
 inline int64_t padded_length(int64_t n) { return (n + kLanes - 1) / kLanes * kLanes; }
 static_assert(kLanes <= kSamplePadding, "sampled models must pad their samples for the line loops");
+
+// Lines per chunk of a sweep. A thread walks a chunk's lines in order, so the interfaces it
+// shares with the next line along an outer axis are computed once; only a chunk's first lines
+// along each axis compute them twice. A few chunks per thread, dealt out dynamically, keep a
+// thread descheduled on a shared machine from stalling the rest.
+inline int64_t chunk_lines(int64_t lines) {
+#ifdef _OPENMP
+  const int64_t threads = omp_get_max_threads();
+#else
+  const int64_t threads = 1;
+#endif
+  const int64_t chunks = threads > 1 ? 4 * threads : 1;
+  return std::max<int64_t>(1, (lines + chunks - 1) / chunks);
+}
 
 // Per-axis coordinate tables (and their cosine and sine) in the solver's precision.
 template <class T>
@@ -108,6 +123,20 @@ inline void make_line(const Grid& g, const AxisTables<T>& tab, int64_t line, Lin
   ctx.last_sin = tab.sin[D - 1].data();
 }
 
+// The line after ctx's (line + 1), without make_line's divisions.
+template <class T, int D>
+inline void next_line(const Grid& g, const AxisTables<T>& tab, LineContext<T, D>& ctx) {
+  ctx.offset += g.shape()[D - 1];
+  for (int k = D - 2; k >= 0; --k) {
+    const bool wraps = ++ctx.idx[k] == g.shape()[k];
+    if (wraps) ctx.idx[k] = 0;
+    ctx.fixed_x[k] = tab.coord[k][ctx.idx[k]];
+    ctx.fixed_cos[k] = tab.cos[k][ctx.idx[k]];
+    ctx.fixed_sin[k] = tab.sin[k][ctx.idx[k]];
+    if (!wraps) break;
+  }
+}
+
 // Views of the line scratch for node c: component k of a per-axis array lives at base[k n + c].
 template <class T>
 struct StridedWrite {
@@ -138,6 +167,18 @@ template <class T, int Sign>
 struct Unbounded {
   T operator[](int) const { return T(Sign) * std::numeric_limits<T>::infinity(); }
 };
+
+// Ghost value m nodes beyond an edge whose last two values are `edge` and `inner`.
+template <class T>
+inline T extrapolate(T edge, T inner, int m) {
+  return edge + T(m) * (edge - inner);
+}
+
+}  // namespace hjspar::detail
+
+#include "plane_sweep.hpp"
+
+namespace hjspar::detail {
 
 // Largest sum_i alpha_i(x) / dx_i over the grid: the CFL bound 1 / dt_max.
 template <class Dyn, class T, int D>
@@ -209,19 +250,17 @@ struct LineScratch {
   T* d_plus() { return plus_storage.data() + kLanes; }
 };
 
-// Ghost value m nodes beyond an edge whose last two values are `edge` and `inner`.
-template <class T>
-inline T extrapolate(T edge, T inner, int m) {
-  return edge + T(m) * (edge - inner);
-}
-
 // The stage update of one line from its one-sided derivatives: out = a u0 + b (in + dt rate).
 // Returns max |out - u0| on the final stage (where the avoid term is applied), else 0.
-template <class Dyn, class T, Dissipation Diss, AvoidMode Avoid, bool Final, int W, int D>
+// Tabulated: alpha comes from the plane tables (global Lax-Friedrichs for a model with
+// kPlaneState), alpha_rows[k][c] at node c, rather than from the model at every node.
+template <class Dyn, class T, Dissipation Diss, AvoidMode Avoid, bool Final, bool Tabulated, int W, int D>
 T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>& s, int64_t n, int64_t n_pad,
-              const T* __restrict in, const T* __restrict u0, const T* __restrict l, T a, T b, T dt,
-              T* __restrict out) {
+              const T* const* alpha_rows, const T* __restrict in, const T* __restrict u0, const T* __restrict l, T a,
+              T b, T dt, T* __restrict out) {
   const int64_t m = s.stride;
+  const T* table[D];
+  for (int k = 0; k < D; ++k) table[k] = Tabulated ? alpha_rows[k] : nullptr;
   const T* __restrict minus = s.d_minus();
   const T* __restrict plus = s.d_plus();
   T* __restrict alpha = s.alpha.data();
@@ -229,11 +268,12 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
   const T* __restrict line_ham = s.hamiltonian.data();
   if constexpr (kIsLineWise<Dyn>)
     dyn.line_terms(ctx.offset, n_pad, minus, plus, m, s.hamiltonian.data(), alpha, s.model_scratch.data());
+  T change = 0;
 #pragma omp simd
   for (int64_t c = 0; c < n_pad; ++c) {
     const auto x = ctx.node(c);
-    if constexpr (kIsLineWise<Dyn>) {
-      (void)x;  // line_terms above wrote alpha and the Hamiltonian
+    if constexpr (kIsLineWise<Dyn> || Tabulated) {
+      (void)x;  // line_terms above wrote alpha and the Hamiltonian, or the tables hold alpha
     } else if constexpr (Diss == Dissipation::kLocal) {
       dyn.max_abs_partials(x, LocalBound<T, -1>{minus, plus, m, c}, LocalBound<T, 1>{minus, plus, m, c},
                            StridedWrite<T>{alpha, m, c});
@@ -246,7 +286,10 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
       rate = line_ham[c];
     else
       rate = dyn.hamiltonian(x, MeanCostate<T>{minus, plus, m, c});
-    for (int k = 0; k < D; ++k) rate += alpha[k * m + c] * (T(0.5) * (plus[k * m + c] - minus[k * m + c]));
+    for (int k = 0; k < D; ++k) {
+      const T alpha_k = Tabulated ? table[k][c] : alpha[k * m + c];
+      rate += alpha_k * (T(0.5) * (plus[k * m + c] - minus[k * m + c]));
+    }
     if constexpr (Avoid == AvoidMode::kMinHamiltonian) rate = std::min(rate, T(0));
     T v = a * u0[c] + b * (in[c] + dt * rate);
     if constexpr (Final && Avoid == AvoidMode::kMinWithL) {
@@ -255,7 +298,8 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
     }
     result[c] = v;
   }
-  T change = 0;
+  // Not fused into the loop above: GCC then vectorises that loop differently and its values
+  // change in the last bit (tests/test_solver_disturbance.py keeps them bit for bit).
   if constexpr (Final) {
 #pragma omp simd reduction(max : change)
     for (int64_t c = 0; c < n; ++c) change = std::max(change, std::abs(result[c] - u0[c]));
@@ -272,9 +316,9 @@ void differentiate_along_line(const Grid& g, const T* row, int64_t n_last, T inv
   T* pad = s.padded.data();
   std::copy(row, row + n_last, pad + W);
   for (int m = 1; m <= W; ++m) {
-    if (g.periodic()[D - 1]) {
-      pad[W - m] = row[((n_last - m) % n_last + n_last) % n_last];
-      pad[W + n_last - 1 + m] = row[(m - 1) % n_last];
+    if (g.periodic()[D - 1]) {  // a periodic axis has at least 3 >= W nodes: no wrap-around twice
+      pad[W - m] = row[n_last - m];
+      pad[W + n_last - 1 + m] = row[m - 1];
     } else {
       pad[W - m] = extrapolate(row[0], row[1], m);
       pad[W + n_last - 1 + m] = extrapolate(row[n_last - 1], row[n_last - 2], m);
@@ -358,29 +402,21 @@ void differentiate_across_lines(const Grid& g, const T* row, const LineContext<T
   interfaces_between_lines<Scheme>(lines_at + 1, n_pad, inv_dx, dp, carry);
 }
 
-// Lines per chunk of a sweep. A thread walks a chunk's lines in order, so the interfaces it
-// shares with the next line along an outer axis are computed once; only a chunk's first lines
-// along each axis compute them twice. A few chunks per thread, dealt out dynamically, keep a
-// thread descheduled on a shared machine from stalling the rest.
-inline int64_t chunk_lines(int64_t lines) {
-#ifdef _OPENMP
-  const int64_t threads = omp_get_max_threads();
-#else
-  const int64_t threads = 1;
-#endif
-  const int64_t chunks = threads > 1 ? 4 * threads : 1;
-  return std::max<int64_t>(1, (lines + chunks - 1) / chunks);
-}
-
 // One Runge-Kutta stage: out = a * u0 + b * (in + dt * rate(in)) at every node, where rate is
 // the Lax-Friedrichs numerical Hamiltonian. On the final stage applies the avoid term and
 // returns max |out - u0|; otherwise returns 0. Every interface's derivatives are a function of
 // the values around it alone, whether carried or computed again, so the result does not depend
 // on the number of threads or the chunks.
+// Global Lax-Friedrichs with a model whose alpha depends only on the plane's state: alpha from the
+// plane tables.
+template <class Dyn, Dissipation Diss>
+constexpr bool kTabulatedAlpha = Diss == Dissipation::kGlobal && kPlaneState<Dyn>;
+
 template <class Dyn, class T, class Scheme, Dissipation Diss, AvoidMode Avoid>
-T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, const T* u0, const T* l, T a,
-        T b, T dt, bool final_stage, T* out) {
+T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const PlaneTables<T, Dyn::kStateDim>* planes,
+        const T* in, const T* u0, const T* l, T a, T b, T dt, bool final_stage, T* out) {
   constexpr int D = Dyn::kStateDim;
+  constexpr bool kTab = kTabulatedAlpha<Dyn, Diss>;
   constexpr int W = Scheme::kWidth;
   const int64_t n_last = g.shape()[D - 1];
   const int64_t n_pad = padded_length(n_last);
@@ -404,7 +440,10 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
       const int64_t first = chunk * per_chunk;
       const int64_t end = std::min(lines, first + per_chunk);
       for (int64_t line = first; line < end; ++line) {
-        make_line<T, D>(g, tab, line, ctx);
+        if (line == first)
+          make_line<T, D>(g, tab, line, ctx);
+        else
+          next_line<T, D>(g, tab, ctx);
         const T* row = in + ctx.offset;
         differentiate_along_line<Scheme>(g, row, n_last, inv_dx[D - 1], s);
         for (int k = 0; k < D - 1; ++k) {
@@ -413,18 +452,32 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const T* in, co
           differentiate_across_lines<Scheme>(g, row, ctx, k, n_pad, inv_dx[k], carried, carry, s);
         }
         // Lax-Friedrichs Hamiltonian and the stage update.
+        const T* alpha_rows[D] = {};
+        if constexpr (kTab)
+          for (int k = 0; k < D; ++k) alpha_rows[k] = planes->alpha_row(k, ctx.idx[D - 2]);
         const T line_change =
             final_stage
-                ? update_line<Dyn, T, Diss, Avoid, true>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
-                                                         l + ctx.offset, a, b, dt, out + ctx.offset)
-                : update_line<Dyn, T, Diss, Avoid, false>(dyn, ctx, s, n_last, n_pad, row, u0 + ctx.offset,
-                                                          l + ctx.offset, a, b, dt, out + ctx.offset);
+                ? update_line<Dyn, T, Diss, Avoid, true, kTab>(dyn, ctx, s, n_last, n_pad, alpha_rows, row,
+                                                               u0 + ctx.offset, l + ctx.offset, a, b, dt,
+                                                               out + ctx.offset)
+                : update_line<Dyn, T, Diss, Avoid, false, kTab>(dyn, ctx, s, n_last, n_pad, alpha_rows, row,
+                                                                u0 + ctx.offset, l + ctx.offset, a, b, dt,
+                                                                out + ctx.offset);
         max_change = std::max(max_change, line_change);
       }
     }
   }
   return max_change;
 }
+
+// A value buffer of `size` nodes with zeroed padding before and after them.
+template <class T>
+struct PaddedValues {
+  std::vector<T> storage;
+  int64_t front;
+  PaddedValues(int64_t size, int64_t front_, int64_t back) : storage(front_ + size + back, T(0)), front(front_) {}
+  T* data() { return storage.data() + front; }
+};
 
 // max |a - b| over the nodes where a or b is above the floor.
 template <class T>
@@ -448,13 +501,22 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
   const double rate_bound = max_cfl_rate<Dyn, T, D>(dyn, g, tab);
   const double dt_max = rate_bound > 0 ? cfg.cfl / rate_bound : std::numeric_limits<double>::infinity();
 
-  // Every array a sweep reads carries kLanes nodes of tail padding (see kLanes).
-  const int64_t padded_size = size + kLanes;
-  std::vector<T> l_padded(padded_size, T(0)), u(padded_size, T(0)), stage_a(padded_size, T(0)),
-      stage_b(padded_size, T(0));
-  std::copy(l, l + size, l_padded.begin());
-  std::copy(l, l + size, u.begin());
-  l = l_padded.data();
+  // The first-order scheme with global Lax-Friedrichs, for models with kPlaneState: by planes.
+  constexpr bool kByPlanes = std::is_same_v<Scheme, FirstOrderScheme> && kTabulatedAlpha<Dyn, Diss>;
+  std::optional<PlaneTables<T, D>> planes;
+  if constexpr (kTabulatedAlpha<Dyn, Diss>) planes.emplace(dyn, g, tab);
+  // Every array a sweep reads carries kLanes nodes of tail padding (see kLanes); the plane sweep
+  // reads a little beyond each end (plane_sweep_padding).
+  const int64_t pad = kByPlanes ? plane_sweep_padding(g) : kLanes;
+  PaddedValues<T> u(size, kByPlanes ? pad : 0, pad), stage_a(u), stage_b(u);
+  // l is read beyond its end only by the line sweep's obstacle term (min_with_l).
+  std::vector<T> l_padded;
+  if (!kByPlanes && Avoid == AvoidMode::kMinWithL) {
+    l_padded.assign(size + kLanes, T(0));
+    std::copy(l, l + size, l_padded.begin());
+    l = l_padded.data();
+  }
+  std::copy(l, l + size, u.data());
   SolveReport report;
   report.time_step = dt_max;
   double tau = 0.0;
@@ -464,7 +526,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
     const double target = horizons[h];
     const bool converge = std::isinf(target);
     if (converge) {
-      snapshot.assign(u.begin(), u.begin() + size);
+      snapshot.assign(u.data(), u.data() + size);
       snapshot_time = tau;
     }
     while (converge || tau < target) {
@@ -476,8 +538,13 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
       for (int st = 0; st < rk.num_stages; ++st) {
         const bool last = st == rk.num_stages - 1;
         T* stage_out = ((rk.num_stages - 1 - st) % 2 == 0) ? stage_a.data() : stage_b.data();
-        change = sweep<Dyn, T, Scheme, Diss, Avoid>(dyn, g, tab, stage_in, u.data(), l, T(rk.stages[st].a),
-                                                    T(rk.stages[st].b), T(dt), last, stage_out);
+        const T a = T(rk.stages[st].a), b = T(rk.stages[st].b);
+        if constexpr (kByPlanes)
+          change = first_order_plane_sweep<Dyn, T, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b, T(dt),
+                                                          last, stage_out);
+        else
+          change = sweep<Dyn, T, Scheme, Diss, Avoid>(dyn, g, tab, planes ? &*planes : nullptr, stage_in, u.data(),
+                                                      l, a, b, T(dt), last, stage_out);
         stage_in = stage_out;
       }
       std::swap(u, stage_a);
@@ -495,7 +562,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
           report.reason = StopReason::kConverged;
           break;
         }
-        std::copy(u.begin(), u.begin() + size, snapshot.begin());
+        std::copy(u.data(), u.data() + size, snapshot.begin());
         snapshot_time = tau;
       }
       if (converge && tau >= cfg.max_horizon) {
@@ -503,7 +570,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
         break;
       }
     }
-    std::copy(u.begin(), u.begin() + size, out + h * size);
+    std::copy(u.data(), u.data() + size, out + h * size);
   }
   report.final_time = tau;
   return report;

@@ -16,6 +16,9 @@
 //        the disturbance's argmin (nothing to write when kDisturbanceDim is 0).
 //   template <class T, class S> void dynamics(const S& x, const T* u, T* dxdt) const;  // f(x, u, 0)
 //   template <class T, class S> void dynamics(const S& x, const T* u, const T* d, T* dxdt) const;
+//   static constexpr int kFirstStateAxis (optional): hamiltonian and max_abs_partials read the
+//        state only on axes >= it. Where those are the grid's last two axes, the solver computes
+//        the global Lax-Friedrichs coefficients once per solve and sweeps first order by planes.
 // S is a state accessor (x(i), cos(i), sin(i), value_type); see state.hpp. Costates p and the
 // alpha output are indexable (p[i]): plain pointers for point queries, strided views into the
 // solver's scratch in grid sweeps (so the sweep's inner loop stays vectorisable). To add a model: write such a
@@ -65,6 +68,7 @@ struct DoubleIntegrator {
   static constexpr int kControlDim = 1;
   static constexpr int kDisturbanceDim = 0;
   static constexpr const char* kName = "DoubleIntegrator";
+  static constexpr int kFirstStateAxis = 1;  // H reads v only
   double max_accel = 1.0;
 
   explicit DoubleIntegrator(double max_accel_ = 1.0) : max_accel(max_accel_) {
@@ -102,6 +106,7 @@ struct DubinsCar {
   static constexpr int kControlDim = 1;
   static constexpr int kDisturbanceDim = 0;
   static constexpr const char* kName = "DubinsCar";
+  static constexpr int kFirstStateAxis = 2;  // H reads theta only
   double speed = 1.0;
   double max_turn_rate = 1.0;
 
@@ -153,6 +158,7 @@ struct BasicKinematicCar {
   static constexpr int kControlDim = 2;
   static constexpr int kDisturbanceDim = 3;
   static constexpr const char* kName = "KinematicCar";
+  static constexpr int kFirstStateAxis = 2;  // H reads (v, psi) only
   double wheelbase = 3.0;
   double accel_min = -16.0, accel_max = 6.0;
   double steer_min = -0.35, steer_max = 0.35;
