@@ -1,5 +1,6 @@
 """Compares two ``hjspar-solve`` outputs of the same plan: the largest value difference, in metres
-and in float32 ulps of the first file's values, and the recorded solve time of each.
+and in float32 ulps (of the baseline's value, or of 1 m where the value is smaller: near the
+zero level an ulp of the value itself says nothing), and the recorded solve time of each.
 
 Used to check that a faster solver gives today's values (issue 18):
 
@@ -29,7 +30,7 @@ def compare(baseline: TrackValue, new: TrackValue) -> str:
     for a, b in zip(baseline.values, new.values, strict=True):
         d = np.abs(a.astype(np.float64) - b.astype(np.float64))
         worst = max(worst, float(d.max()))
-        worst_ulps = max(worst_ulps, float((d / np.spacing(np.abs(a))).max()))
+        worst_ulps = max(worst_ulps, float((d / np.spacing(np.maximum(np.abs(a), np.float32(1)))).max()))
         differ += int(np.count_nonzero(d))
         total += d.size
     same_stops = [(i.get("steps"), i.get("stop_reason")) for i in baseline.solve_info] == [
@@ -39,7 +40,7 @@ def compare(baseline: TrackValue, new: TrackValue) -> str:
     return "\n".join(
         [
             f"segments {len(baseline.values)}, nodes {total:,}: {differ:,} differ",
-            f"max |dV| {worst:.3g} m ({worst_ulps:.0f} ulp of the baseline's value)",
+            f"max |dV| {worst:.3g} m ({worst_ulps:.0f} float32 ulp of max(|V|, 1 m))",
             f"same steps and stop reason in every segment: {'yes' if same_stops else 'NO'}",
             f"solve time (sum over segments) {t0:.1f} s against {t1:.1f} s: {t0 / t1:.2f}x",
         ]

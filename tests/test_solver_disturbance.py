@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import hjspar
+from hjspar._native import core
 from hjspar.dynamics import ControlAffine
 
 sys.path.insert(0, str(Path(__file__).parent / "reference"))
@@ -191,6 +192,27 @@ def test_dubins_as_control_affine_gets_the_built_in_values(accuracy: str) -> Non
     assert affine.values.dtype == np.float32
     assert affine.info.steps == built_in.info.steps
     np.testing.assert_allclose(affine.values, built_in.values, rtol=0, atol=1e-5)
+
+
+def test_the_first_order_plane_sweep_agrees_with_the_line_sweep_on_a_torus() -> None:
+    # At first order the built-in Dubins car is swept by (y, theta) planes, ControlAffine by lines
+    # (cpp/solver/src/plane_sweep.hpp). Every axis periodic wraps every neighbour, and a plane of
+    # 101 x 41 nodes (more than 4096) is split in two pieces that both threads may take.
+    grid = hjspar.Grid([-3, -3, -np.pi], [3, 3, np.pi], [9, 101, 41], periodic_dims=(0, 1, 2))
+    l = np.hypot(grid.states()[..., 0] - 0.5, grid.states()[..., 1]) - 1.0
+    settings = hjspar.SolverSettings.with_accuracy("low")
+    before = core.max_threads()
+    try:
+        core.set_threads(1)
+        one = hjspar.solve(settings, hjspar.dynamics.DubinsCar(1.0, 1.0), grid, l, horizon=1.0)
+        core.set_threads(2)
+        two = hjspar.solve(settings, hjspar.dynamics.DubinsCar(1.0, 1.0), grid, l, horizon=1.0)
+        affine = hjspar.solve(settings, dubins_affine(), grid, l, horizon=1.0)
+    finally:
+        core.set_threads(before)
+    np.testing.assert_array_equal(one.values, two.values)
+    assert affine.info.steps == one.info.steps
+    np.testing.assert_allclose(affine.values, one.values, rtol=0, atol=1e-5)
 
 
 @pytest.mark.parametrize("accuracy", ["low", "medium", "high", "very_high"])
