@@ -254,7 +254,8 @@ def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
 class SPAR:
     """Algorithm 1 (a ``Learner``): ``decide`` picks the applied action, ``update`` trains both
     actor-critics. ``total_steps`` is the run's length (for ``gamma_schedule="run_length"``);
-    ``hj_value`` the track's static value, which the ``hj_fallback`` variant consults."""
+    ``hj_value`` the track's static value, which the ``hj_fallback`` and ``hj_handover_steps``
+    variants consult."""
 
     def __init__(
         self,
@@ -334,6 +335,14 @@ class SPAR:
         v, safe = safe_actions(self.hj_value, states, self.anti_stall.speed, self.anti_stall.accel)
         return float(v[0]), safe[0]
 
+    def _hj_rescue(self, state: np.ndarray | None, value: float) -> Decision | None:
+        """The HJ shield's decision at the true state: its safe control where V_HJ is below the
+        variants' eps (or off the grid), None where it lets the action pass."""
+        hj, hj_action = self.hj_safe_control(state)
+        if hj >= self.config.hj_threshold:
+            return None
+        return Decision(hj_action, True, value, hj_control=True)
+
     @torch.no_grad()
     def decide(
         self,
@@ -351,20 +360,16 @@ class SPAR:
         cfg = self.config
         value, safe = self.safety_value(obs)
         if step < cfg.hj_handover_steps:
-            hj, hj_action = self.hj_safe_control(state)
-            if not hj >= cfg.hj_threshold:  # NaN: off the grid
-                return Decision(hj_action, True, value, hj_control=True)
-            return Decision(np.asarray(action, dtype=np.float32), False, value)
+            rescue = self._hj_rescue(state, value)
+            return rescue or Decision(np.asarray(action, dtype=np.float32), False, value)
         if cfg.intervention_test == "safety_action":
             unsafe = value <= cfg.margin
         else:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
             unsafe = float(self.safety_critic(x, u)[0]) < cfg.margin
-        if not unsafe and cfg.hj_fallback:
-            hj, hj_action = self.hj_safe_control(state)
-            if not hj >= cfg.hj_threshold:  # NaN: off the grid
-                return Decision(hj_action, True, value, hj_control=True)
+        if not unsafe and cfg.hj_fallback and (rescue := self._hj_rescue(state, value)):
+            return rescue
         if not unsafe:
             return Decision(np.asarray(action, dtype=np.float32), False, value)
         if self.config.sample_safety_action and not deterministic:
