@@ -176,6 +176,10 @@ def test_the_cli_names_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[s
         ["table1", "--value", str(tmp_path), "--agents", "sac,dqn", "-o", str(tmp_path / "x")]
     )
     assert code == 2 and "unknown 'dqn'" in capsys.readouterr().err
+    code = experiment_main(
+        ["table1", "--value", str(tmp_path), "--last-evaluations", "0", "-o", str(tmp_path / "x")]
+    )
+    assert code == 2 and "last_evaluations: expected >= 1" in capsys.readouterr().err
     for agents, message in (("sac@3", "sac has no safety margin"), ("spar@x", "finite margin in metres")):
         code = experiment_main(
             ["table1", "--value", str(tmp_path), "--agents", agents, "-o", str(tmp_path / "x")]
