@@ -117,6 +117,37 @@ def test_a_setting_added_later_reads_as_its_default(tmp_path: Path, oval_value_f
         run_table1(dataclasses.replace(config, spar_margin=5.5), tmp_path)
 
 
+def test_the_input_files_are_compared_by_content_not_by_path(tmp_path: Path, oval_value_file: Path) -> None:
+    moved = tmp_path / "elsewhere.hjv"
+    moved.write_bytes(oval_value_file.read_bytes())
+    out = tmp_path / "experiment"
+    config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
+    run_table1(config, out)
+    stored = json.loads((out / "experiment.json").read_text())
+    assert stored["input_paths"]["value"] == str(oval_value_file) and "value" not in stored
+    assert len(stored["value_sha256"]) == 64 and stored["vae_sha256"] is None
+    run_table1(dataclasses.replace(config, value=str(moved)), out)  # the same file elsewhere resumes
+    moved.write_bytes(oval_value_file.read_bytes() + b"\0")
+    with pytest.raises(ValueError, match="other settings \\(value_sha256\\)"):
+        run_table1(dataclasses.replace(config, value=str(moved)), out)
+
+
+def test_a_directory_that_named_its_inputs_by_path_is_read_by_their_content(
+    tmp_path: Path, oval_value_file: Path
+) -> None:
+    config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
+    run_table1(config, tmp_path)
+    stored = json.loads((tmp_path / "experiment.json").read_text())
+    old = {k: v for k, v in stored.items() if not k.endswith("_sha256") and k != "input_paths"}
+    old |= {"value": str(oval_value_file), "vae": None, "critic": None}  # the form before hashes
+    (tmp_path / "experiment.json").write_text(json.dumps(old))
+    run_table1(config, tmp_path)
+    old["value"] = str(tmp_path / "gone.hjv")
+    (tmp_path / "experiment.json").write_text(json.dumps(old))
+    with pytest.raises(ValueError, match="other settings \\(value_sha256\\)"):
+        run_table1(config, tmp_path)
+
+
 def test_the_spar_margin_reaches_every_spar_variant_only(oval_value_file: Path) -> None:
     config = Table1Config(
         value=str(oval_value_file), critic="critic.pt", track="oval", spar_margin=5.5, safesac_margin=4.0

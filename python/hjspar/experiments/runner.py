@@ -63,16 +63,33 @@ def dataclass_defaults(cls: type) -> dict[str, Any]:
     return {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
 
 
-def check_same_settings(path: Path, settings: Mapping[str, Any], defaults: Mapping[str, Any]) -> None:
+def check_same_settings(
+    path: Path,
+    settings: Mapping[str, Any],
+    defaults: Mapping[str, Any],
+    *,
+    upgrade: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+    record: Mapping[str, Any] | None = None,
+) -> None:
     """A directory holds one experiment: the first call writes ``settings`` to ``path``; later
-    calls refuse other settings (ValueError naming the directory and the settings)."""
+    calls refuse other settings (ValueError naming the directory and the settings).
+
+    ``upgrade(stored)``: the stored settings in today's form (a directory written by older
+    code). ``record``: written beside the settings on the first call and never compared (where
+    the experiment's input files lay, say)."""
     if path.is_file():
-        changed = changed_settings(json.loads(path.read_text()), settings, defaults)
+        try:
+            stored = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ValueError(f"{path}: not readable as the experiment's settings ({err})") from err
+        if not isinstance(stored, dict):
+            raise ValueError(f"{path}: expected a JSON object of the experiment's settings")
+        changed = changed_settings(upgrade(stored) if upgrade else stored, settings, defaults)
         if changed:
             raise ValueError(f"{path.parent}: holds an experiment with other settings ({', '.join(changed)})")
     else:
         with atomic_write(path, "w") as f:
-            json.dump(dict(settings), f, indent=1)
+            json.dump(dict(settings) | dict(record or {}), f, indent=1)
 
 
 # --- markers ------------------------------------------------------------------------------------

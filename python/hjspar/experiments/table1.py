@@ -28,6 +28,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -428,9 +429,14 @@ def run_table1(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # a directory holds one experiment; more seeds or agents may be added to it
-    reported = ("seeds", "agents", "last_evaluations")  # what a report may change, not the runs
-    settings = {k: v for k, v in config.to_dict().items() if k not in reported}
-    runner.check_same_settings(out / "experiment.json", settings, runner.dataclass_defaults(Table1Config))
+    settings, record = _experiment_settings(config, compare_inputs=not report_only)
+    runner.check_same_settings(
+        out / "experiment.json",
+        settings,
+        runner.dataclass_defaults(Table1Config),
+        upgrade=_inputs_by_content,
+        record=record,
+    )
     # seed-major: a partial experiment has compared every agent on its first seeds
     jobs = [Job(a, s) for s in range(config.seeds) for a in config.agents]
     if report_only:
@@ -443,6 +449,48 @@ def run_table1(
     report.write_tables(rows, out, report.differences(config, finished))
     report.plot_figures(config, out)
     return rows
+
+
+# What a report may change, not the runs.
+_REPORTED = ("seeds", "agents", "last_evaluations")
+# The input files are compared by content, not by path: a copy moved to another machine or folder
+# resumes the experiment, an edited file is refused.
+INPUT_FILES = ("value", "vae", "critic")
+
+
+def _experiment_settings(
+    config: Table1Config, *, compare_inputs: bool
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the settings an experiment directory must share, a record of where its inputs lay).
+    Without ``compare_inputs`` (a report, which reads only the finished runs) the input files are
+    neither read nor compared."""
+    from hjspar.training.checkpoint import input_hashes
+
+    settings = {k: v for k, v in config.to_dict().items() if k not in _REPORTED and k not in INPUT_FILES}
+    if not compare_inputs:
+        return settings, {}
+    hashes = input_hashes(config)
+    settings |= {
+        f"{field}_sha256": hashes[field]["sha256"] if field in hashes else None for field in INPUT_FILES
+    }
+    return settings, {"input_paths": {field: getattr(config, field) for field in INPUT_FILES}}
+
+
+def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
+    """An ``experiment.json`` written before inputs were compared by content names them by path:
+    the content of the file at that path now (a file no longer there differs from any)."""
+    from hjspar.training.checkpoint import input_hashes
+
+    upgraded = dict(stored)
+    for field in INPUT_FILES:
+        name = stored.get(field)
+        if f"{field}_sha256" in stored or field not in stored:
+            continue
+        if name is None or not Path(str(name)).is_file():
+            upgraded[f"{field}_sha256"] = None if name is None else f"missing: {name}"
+            continue
+        upgraded[f"{field}_sha256"] = input_hashes(SimpleNamespace(**{field: str(name)}))[field]["sha256"]
+    return upgraded
 
 
 def _run_jobs(
