@@ -147,7 +147,9 @@ class Table1Config:
         agents: keys of ``AGENTS``; ``<agent>@<eps>`` (of ``MARGIN_AGENTS``) runs that agent
             with margin eps, overriding the margins below, so one experiment may compare
             margins (``spar@3.0,spar@4.5``).
-        saferandom_margin, safesac_margin: the static shield's eps (our Fig. 7 sweep: 5.5 m).
+        saferandom_margin, safesac_margin: the static shield's eps (our Fig. 7 sweep: 5.5 m);
+            ``safesac_margin`` is also the eps of the HJ fallback's and handover's test on V_HJ
+            (SPAR's own test keeps its margin).
         spar_margin: eps of every SPAR variant's intervention test on its learned V_S; None keeps
             the presets' 3.0 m (SPAR's release, tuned for L2R's car, not ours).
         dynamics: the simulator's car.
@@ -251,6 +253,11 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     spar_margin = cfg.spar_margin if margin is None else margin
     if config.agent == "spar" and spar_margin is not None:
         config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=spar_margin))
+    if config.agent == "spar" and config.spar.uses_hj_value and config.spar.hj_margin is None:
+        # the HJ fallback and handover test V_HJ at the static shield's eps on this value, SafeSAC's
+        config = dataclasses.replace(
+            config, spar=dataclasses.replace(config.spar, hj_margin=cfg.safesac_margin)
+        )
     return config
 
 
