@@ -63,7 +63,12 @@ def files(tmp_path_factory: pytest.TempPathFactory, oval_value_file: Path) -> di
     state = json.loads((cut_replay / "checkpoint" / "state.json").read_text())
     replay = cut_replay / "checkpoint" / state["replay_file"]
     replay.write_bytes(replay.read_bytes()[:100])
+    from hjspar.agents.spar import save_safety_critic
+    from hjspar.nn import DuelingQNetwork
+
+    dueling_critic = save_safety_critic(DuelingQNetwork(), None, root / "dueling_critic.pt", {})
     return {
+        "dueling_critic": dueling_critic,
         "value": oval_value_file,
         "npy": root / "array.npy",
         "csv": root / "track.csv",
@@ -115,6 +120,11 @@ CASES: list[tuple[str, str, str]] = [
         "need the track's HJ value",
     ),
     ("train", "-o {cut_replay} --resume", ".npz: not a complete replay buffer file"),
+    (
+        "train",
+        "--preset spar_residual --track oval --critic {dueling_critic} -o {out}",
+        "dueling_critic.pt: a dueling safety critic, but SPAR's is residual",
+    ),
     ("experiment", "table1 --value {npy} -o {out}", "array.npy: not a complete"),
     ("experiment", "table1 --value {value} -o {file}", "a_file: is a file"),
     ("experiment", "appendix-a --systems nothing -o {out}", "--systems: unknown"),

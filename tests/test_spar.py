@@ -14,7 +14,7 @@ import torch
 from hjspar.agents import SPAR, SPARConfig
 from hjspar.agents.sac import optimizer_step
 from hjspar.agents.spar import load_safety_critic, safety_bellman_target, safety_gamma, save_safety_critic
-from hjspar.nn import OBSERVATION_DIM, DeterministicActor, DuelingQNetwork
+from hjspar.nn import OBSERVATION_DIM, DeterministicActor, DuelingQNetwork, ResidualQNetwork
 from hjspar.training.config import SAFESAC_PENALTY, SPAR_PENALTY
 from hjspar.training.replay import ReplayBuffer
 
@@ -333,3 +333,209 @@ def test_the_train_cli_sets_the_hj_variants() -> None:
     assert config.spar.hj_threshold == 5.5 and config.spar.margin == 3.0
     plain = config_from_args(build_parser().parse_args(argv))
     assert not plain.spar.uses_hj_value and plain.spar.hj_threshold == 3.0
+
+
+# --- the residual safety critic, Q_S(x, u) = l(x) + R(x, u) ----------------------------------------
+
+
+def _residual_batch(size: int = 64, seed: int = 0):
+    """Transitions with l(x) and l(x') both drawn, a third of them episode ends, half of those crashes."""
+    rng = np.random.default_rng(seed)
+    buffer = ReplayBuffer(size, OBSERVATION_DIM, 2, seed=seed)
+    for i in range(size):
+        done = i % 3 == 0
+        l, l_next = rng.uniform(-2, 8, size=2)
+        obs, next_obs = rng.normal(size=(2, OBSERVATION_DIM))
+        buffer.add(obs, rng.uniform(-1, 1, 2), 1.0, next_obs, done, l, l_next, failure=done and i % 2 == 0)
+    return buffer.sample(size)
+
+
+def _set_residual(critic: torch.nn.Module, constant: float, accel_gain: float = 0.0) -> None:
+    """R(x, u) = constant + accel_gain * u_accel (through two ReLU units, as ``_set_critic``)."""
+    with torch.no_grad():
+        for p in critic.parameters():
+            p.zero_()
+        layers = [m for m in critic.regressor if isinstance(m, torch.nn.Linear)]
+        layers[0].weight[0, -1], layers[0].weight[1, -1] = 1.0, -1.0
+        for layer in layers[1:-1]:
+            layer.weight[0, 0], layer.weight[1, 1] = 1.0, 1.0
+        layers[-1].weight[0, 0], layers[-1].weight[0, 1] = accel_gain, -accel_gain
+        layers[-1].bias.fill_(constant)
+
+
+def test_the_residual_critic_is_l_plus_r_exactly() -> None:
+    """Q_S(x, u) = l(x) + R(x, u): the value moves with l one for one, R is the network's output,
+    the dueling critic ignores l, and the critic's loss regresses l + R (not R) onto y."""
+    torch.manual_seed(0)
+    spar = SPAR(SPARConfig(safety_critic="residual"))
+    assert isinstance(spar.safety_critic, ResidualQNetwork)
+    assert isinstance(spar.safety_critic_target, ResidualQNetwork)
+    obs = np.random.default_rng(1).normal(size=OBSERVATION_DIM).astype(np.float32)
+    x = torch.as_tensor(obs).reshape(1, -1)
+    for l in (-1.5, 0.0, 2.25, 7.0):
+        value, safe = spar.safety_value(obs, l=l)
+        with torch.no_grad():
+            r = float(spar.safety_critic(x, torch.as_tensor(safe).reshape(1, -1))[0])
+        assert value == pytest.approx(np.float32(l) + np.float32(r), rel=0, abs=1e-6)
+    assert spar.safety_value(obs, l=4.0)[0] - spar.safety_value(obs, l=1.0)[0] == pytest.approx(3.0, abs=1e-5)
+    batch = _residual_batch()
+    q = spar.safety_q(spar.safety_critic, batch.obs, batch.action, batch.l)
+    torch.testing.assert_close(q, batch.l + spar.safety_critic(batch.obs, batch.action), rtol=0, atol=0)
+    _, logs = spar.safety_critic_loss(batch, 0.9)
+    torch.testing.assert_close(logs["safety_q_values"], q.mean())
+    dueling = SPAR()
+    assert (
+        dueling.safety_value(obs, l=-5.0)[0]
+        == dueling.safety_value(obs, l=5.0)[0]
+        == dueling.safety_value(obs)[0]
+    )
+    with pytest.raises(ValueError, match=r"needs l\(x\)"):
+        spar.safety_value(obs)  # without l the residual critic has no value
+    with pytest.raises(ValueError, match="safety_critic"):
+        SPARConfig(safety_critic="twin")  # type: ignore[arg-type]
+
+
+def test_an_action_independent_residual_reduces_the_test_to_l_below_eps() -> None:
+    """R = 0 at every action: both intervention tests read l(x) alone, whatever the actions; with
+    R = accel (action-dependent) the release's test follows pi_S's accel."""
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0
+    offered = [np.array([0.3, a], np.float32) for a in (-1.0, 0.0, 1.0)]
+    for test in ("safety_action", "performance_action"):
+        spar = SPAR(SPARConfig(margin=3.0, safety_critic="residual", intervention_test=test))
+        _set_residual(spar.safety_critic, 0.0)
+        for accel in (-0.5, 0.5):
+            _set_safety_actor(spar, accel)
+            for l in (-1.0, 2.5, 2.999, 3.001, 6.0):
+                expected = l <= 3.0
+                for action in offered:
+                    decision = spar.decide(obs, action, 10_000, deterministic=True, l=l)
+                    assert decision.intervened == expected, (test, accel, l, action)
+                    assert decision.value == pytest.approx(l, abs=1e-6)
+    dependent = SPAR(SPARConfig(margin=3.0, safety_critic="residual"))
+    _set_residual(dependent.safety_critic, 0.0, accel_gain=1.0)  # R(x, u) = u_accel
+    _set_safety_actor(dependent, -0.5)
+    assert dependent.decide(obs, offered[2], 10_000, deterministic=True, l=3.4).intervened  # 3.4 - 0.5
+    _set_safety_actor(dependent, 0.5)
+    assert not dependent.decide(obs, offered[2], 10_000, deterministic=True, l=2.6).intervened  # 2.6 + 0.5
+
+
+def test_the_residual_safety_target_at_episode_ends_crashes_and_running_steps() -> None:
+    """y is the paper's: l(x) where the episode ended, the crash's level at a violation, and the
+    bootstrap from Q'_S(x', u') = l(x') + R'(x', u') elsewhere (R' = -0.5 here)."""
+    spar = SPAR(SPARConfig(safety_critic="residual"))
+    _set_residual(spar.safety_critic_target, -0.5)
+    _set_residual(spar.safety_critic, 10.0)  # the online critic does not enter the target
+    batch = _residual_batch()
+    gamma = 0.9
+    y = spar.safety_target(batch, gamma)
+    ended, crashed = (batch.done > 0) & (batch.failure == 0), batch.failure > 0
+    running = batch.done == 0
+    assert ended.any() and crashed.any() and running.any()
+    torch.testing.assert_close(y[ended], batch.l[ended])
+    l_crash = batch.l[crashed]
+    torch.testing.assert_close(y[crashed], (1 - gamma) * l_crash + gamma * torch.clamp(l_crash, max=0.0))
+    l, next_q = batch.l[running], batch.l_next[running] - 0.5
+    torch.testing.assert_close(y[running], (1 - gamma) * l + gamma * torch.minimum(l, next_q))
+    assert torch.all(y <= batch.l + 1e-6)
+
+
+def test_the_residual_actor_and_critic_learn_and_round_trip_a_checkpoint() -> None:
+    """pi_S climbs R(x, u) = u_accel; a critic step moves l + R towards y; the state dict restores a
+    residual SPAR exactly and does not load into a dueling one."""
+    torch.manual_seed(0)
+    spar = SPAR(SPARConfig(safety_critic="residual"))
+    batch = _residual_batch()
+    target = spar.safety_target(batch, 0.85)
+
+    def error() -> float:
+        q = spar.safety_q(spar.safety_critic, batch.obs, batch.action, batch.l)
+        return torch.mean((q - target) ** 2).item()
+
+    before = error()
+    for _ in range(30):
+        loss, _ = spar.safety_critic_loss(batch, 0.85)
+        optimizer_step([spar.safety_critic_optimizer], loss)
+    assert error() < 0.5 * before
+    _set_residual(spar.safety_critic, 0.0, accel_gain=1.0)
+    start = spar.safety_actor(batch.obs, deterministic=True)[0][:, 1].mean()
+    for _ in range(40):
+        optimizer_step(
+            [spar.safety_actor_optimizer], spar.safety_actor_loss(batch), spar.safety_actor_flat.tensors
+        )
+    assert spar.safety_actor(batch.obs, deterministic=True)[0][:, 1].mean() > start + 0.2
+    spar.update(batch, 10)
+    other = SPAR(SPARConfig(safety_critic="residual"))
+    other.load_state_dict(spar.state_dict())
+    obs = np.random.default_rng(1).normal(size=OBSERVATION_DIM).astype(np.float32)
+    (value, safe), (restored_value, restored_safe) = (
+        spar.safety_value(obs, l=1.5),
+        other.safety_value(obs, l=1.5),
+    )
+    assert restored_value == value
+    np.testing.assert_array_equal(restored_safe, safe)
+    for a, b in zip(
+        spar.state_dict()["safety_critic_target"].values(),
+        other.state_dict()["safety_critic_target"].values(),
+        strict=True,
+    ):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    with pytest.raises(RuntimeError):
+        SPAR().load_state_dict(spar.state_dict())
+
+
+def test_a_pretrained_critic_of_the_other_kind_is_refused_in_one_line(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    residual = SPAR(SPARConfig(safety_critic="residual"))
+    residual_file = save_safety_critic(
+        residual.safety_critic, residual.safety_actor, tmp_path / "r.pt", {"r": 1}
+    )
+    dueling = SPAR()
+    dueling_file = save_safety_critic(dueling.safety_critic, None, tmp_path / "d.pt", {})
+    assert load_safety_critic(residual_file)["critic_kind"] == "residual"
+    warm = SPAR(SPARConfig(safety_critic="residual"))
+    assert warm.load_pretrained(residual_file) == {"r": 1}
+    obs = torch.randn(5, OBSERVATION_DIM)
+    u = torch.rand(5, 2) * 2 - 1
+    for critic in (warm.safety_critic, warm.safety_critic_target):
+        torch.testing.assert_close(critic(obs, u), residual.safety_critic(obs, u), rtol=0, atol=0)
+    with pytest.raises(ValueError, match=r"d\.pt: a dueling safety critic, but SPAR's is residual") as err:
+        SPAR(SPARConfig(safety_critic="residual")).load_pretrained(dueling_file)
+    assert "\n" not in str(err.value) and "--safety-critic residual" in str(err.value)
+    with pytest.raises(ValueError, match=r"r\.pt: a residual safety critic, but SPAR's is dueling"):
+        SPAR().load_pretrained(residual_file)
+    legacy = tmp_path / "legacy.pt"  # a version-2 file written before the kind was recorded
+    payload = torch.load(dueling_file, weights_only=True)
+    del payload["critic_kind"]
+    torch.save(payload, legacy)
+    assert load_safety_critic(legacy)["critic_kind"] == "dueling"
+    SPAR().load_pretrained(legacy)
+    with pytest.raises(ValueError, match=r"legacy\.pt: a dueling safety critic"):
+        SPAR(SPARConfig(safety_critic="residual")).load_pretrained(legacy)
+
+
+def test_the_residual_preset_cli_flags_and_table1_key() -> None:
+    from hjspar.cli.pretrain import build_parser as pretrain_parser
+    from hjspar.cli.train import build_parser, config_from_args
+    from hjspar.experiments.table1 import Job, Table1Config, _train_config
+    from hjspar.training.config import preset
+
+    assert preset("spar_residual", critic="c.pt").spar.safety_critic == "residual"
+    assert preset("spar", critic="c.pt").spar.safety_critic == "dueling"  # the release stays dueling
+    argv = ["--agent", "spar", "--critic", "c.pt", "-o", "run"]
+    flagged = config_from_args(build_parser().parse_args([*argv, "--safety-critic", "residual"]))
+    assert flagged.spar.safety_critic == "residual" and flagged.spar.margin == 3.0
+    assert config_from_args(build_parser().parse_args(argv)).spar.safety_critic == "dueling"
+    named = config_from_args(
+        build_parser().parse_args(["--preset", "spar_residual", "--critic", "c.pt", "-o", "r"])
+    )
+    assert named.spar.safety_critic == "residual"
+    args = pretrain_parser().parse_args(
+        ["critic", "--data", "d", "--vae", "v", "-o", "c.pt", "--safety-critic", "residual"]
+    )
+    assert args.safety_critic == "residual"
+    table = Table1Config(value="v.hjv", critic="dueling.pt", residual_critic="residual.pt", spar_margin=4.0)
+    residual, release = (_train_config(table, Job(a, 0)) for a in ("spar_residual@5", "spar"))
+    assert residual.critic == "residual.pt" and residual.spar.safety_critic == "residual"
+    assert residual.spar.margin == 5.0
+    assert release.critic == "dueling.pt" and release.spar.safety_critic == "dueling"

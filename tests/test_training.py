@@ -47,6 +47,18 @@ def pretrained(dataset_dir: Path, oval_value, tmp_path_factory: pytest.TempPathF
     return out / "vae.pt", out / "critic.pt"
 
 
+@pytest.fixture(scope="module")
+def residual_critic(dataset_dir: Path, oval_value, pretrained: tuple[Path, Path]) -> Path:
+    """``hjspar-pretrain critic --safety-critic residual`` on the same records and VAE."""
+    out = pretrained[1].with_name("residual.pt")
+    config = CriticPretrainConfig(
+        epochs=2, actor_epochs=1, simulator_states=20, max_records=500, safety_critic="residual"
+    )
+    extractor = FeatureExtractor.from_file(pretrained[0])
+    pretrain_critic(open_dataset(dataset_dir), extractor, out, config, value=oval_value, log=lambda s: None)
+    return out
+
+
 def test_pretraining_writes_weights_figure_and_table3(pretrained: tuple[Path, Path]) -> None:
     vae_file, critic_file = pretrained
     assert vae_file.with_suffix(".png").stat().st_size > 0
@@ -60,6 +72,23 @@ def test_pretraining_writes_weights_figure_and_table3(pretrained: tuple[Path, Pa
     assert 0 < data["simulator"]["states"] <= 20
 
 
+def test_the_residual_warm_start_file(residual_critic: Path) -> None:
+    """A residual file (R fitted onto V_HJ - l), its report says so, and it fits SPAR's residual
+    critic only."""
+    import json
+
+    from hjspar.agents import SPAR, SPARConfig
+    from hjspar.agents.spar import load_safety_critic
+
+    assert load_safety_critic(residual_critic)["critic_kind"] == "residual"
+    report = json.loads(residual_critic.with_suffix(".json").read_text())
+    assert report["safety_critic"] == "residual" and set(report["table3_hj"]) == {"3", "4", "5"}
+    assert "Safety critic: residual." in residual_critic.with_suffix(".md").read_text()
+    SPAR(SPARConfig(safety_critic="residual")).load_pretrained(residual_critic)
+    with pytest.raises(ValueError, match="a residual safety critic, but SPAR's is dueling"):
+        SPAR().load_pretrained(residual_critic)
+
+
 def test_simulator_labels_kinematic_safe_at_rest_on_centreline(oval_value) -> None:
     track = oval_value.track
     xy = track.position(np.array([0.0, 50.0]))
@@ -71,7 +100,9 @@ def test_simulator_labels_kinematic_safe_at_rest_on_centreline(oval_value) -> No
     assert simulator_labels(off_track, oval_value, horizon_s=1.0).all()
 
 
-def _config(agent: str, oval_value_path: Path, pretrained: tuple[Path, Path]) -> TrainConfig:
+def _config(
+    agent: str, oval_value_path: Path, pretrained: tuple[Path, Path], residual: Path | None = None
+) -> TrainConfig:
     fields = dict(
         track="oval",
         steps=STEPS,
@@ -88,8 +119,9 @@ def _config(agent: str, oval_value_path: Path, pretrained: tuple[Path, Path]) ->
     )
     if agent == "safesac":
         fields["value"] = str(oval_value_path)
-    if agent == "spar":
-        fields.update(critic=str(pretrained[1]), value=str(oval_value_path))
+    if agent.startswith("spar"):
+        critic = residual if agent == "spar_residual" else pretrained[1]
+        fields.update(critic=str(critic), value=str(oval_value_path))
     config = preset(agent, **fields)
     config.sac.batch_size = 64
     return config
@@ -101,13 +133,22 @@ def oval_value_path(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Pat
 
 
 @pytest.mark.parametrize(
-    ("agent", "overlap"), [("sac", True), ("safesac", True), ("spar", True), ("spar", False)]
+    ("agent", "overlap"),
+    [("sac", True), ("safesac", True), ("spar", True), ("spar", False), ("spar_residual", False)],
 )
 def test_agent_trains_and_resumes_exactly(
-    agent: str, overlap: bool, tmp_path: Path, oval_value_path: Path, pretrained: tuple[Path, Path]
+    agent: str,
+    overlap: bool,
+    tmp_path: Path,
+    oval_value_path: Path,
+    pretrained: tuple[Path, Path],
+    request: pytest.FixtureRequest,
 ) -> None:
-    """Also with the env step in the worker process (``overlap_env_step``, the default) and without."""
-    config = dataclasses.replace(_config(agent, oval_value_path, pretrained), overlap_env_step=overlap)
+    """Also with the env step in the worker process (``overlap_env_step``, the default) and without;
+    the residual critic's SPAR (warm-started from its own pretrained file) too."""
+    residual = request.getfixturevalue("residual_critic") if agent == "spar_residual" else None
+    config = _config(agent, oval_value_path, pretrained, residual)
+    config = dataclasses.replace(config, overlap_env_step=overlap)
     rundir = tmp_path / "run"
     trainer = Trainer(config, rundir, progress=False)
     assert trainer.run(until=CHECKPOINT_AT) == "stopped"
@@ -122,12 +163,14 @@ def test_agent_trains_and_resumes_exactly(
     resumed.run()
     resumed.close()
     np.testing.assert_array_equal(np.asarray(resumed.action_log), np.asarray(trainer.action_log))
-    for a, b in zip(
-        trainer.learner.state_dict()["actor" if agent != "spar" else "safety_actor"].values(),
-        resumed.learner.state_dict()["actor" if agent != "spar" else "safety_actor"].values(),
-        strict=True,
-    ):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    spar = agent.startswith("spar")
+    for name in ("safety_actor", "safety_critic") if spar else ("actor",):
+        for a, b in zip(
+            trainer.learner.state_dict()[name].values(),
+            resumed.learner.state_dict()[name].values(),
+            strict=True,
+        ):
+            torch.testing.assert_close(a, b, rtol=0, atol=0)
 
     with open(rundir / "eval.csv") as f:
         rows = list(csv.DictReader(f))
@@ -137,12 +180,12 @@ def test_agent_trains_and_resumes_exactly(
         float(rows[-1][key])
     assert (rundir / "episodes.csv").exists() and list(rundir.glob("events.out.tfevents.*"))
     assert plot_run(rundir).stat().st_size > 0
-    if agent == "spar":  # V_S - V_HJ by speed and by distance to the edge, resumed exactly
+    if spar:  # V_S - V_HJ by speed and by distance to the edge, resumed exactly
         gap = (rundir / "critic_gap.csv").read_text()
         assert gap == (tmp_path / "copy" / "critic_gap.csv").read_text()
         assert ",speed,0-5," in gap and ",l," in gap
     intervened = trainer.totals["interventions"] + trainer.episode.interventions
-    if agent == "spar":  # the safety policy's transitions are stored (the release)
+    if spar:  # the safety policy's transitions are stored (the release)
         assert len(trainer.buffer) == STEPS and trainer.buffer.intervened[:STEPS].any()
     if agent == "safesac":  # the shield's are not
         assert intervened > 0 and len(trainer.buffer) == STEPS - intervened

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from hjspar.pretrain.critic import action_gap, hj_advantage
+from hjspar.nn import OBSERVATION_DIM, ResidualQNetwork
+from hjspar.pretrain.critic import CriticPretrainConfig, _fit_residual_critic, action_gap, hj_advantage
 
 
 def _states_on_track(value, count: int, rng: np.random.Generator) -> np.ndarray:
@@ -54,3 +55,27 @@ def test_the_action_gap_tells_a_confounded_critic_from_a_sound_one() -> None:
     good = action_gap(sound, obs, hj_actions, np.random.default_rng(0))
     assert bad["negative"] > 0.95 and bad["mean"] < 0
     assert good["negative"] == 0.0 and good["mean"] > 0 and good["records"] == 500
+
+
+def test_the_residual_warm_start_fits_r_onto_v_hj_minus_l() -> None:
+    """With V_HJ(x) = l(x) + 1 + 0.5 x_1 (both functions of the observation), R learns the
+    1 + 0.5 x_1 that l does not explain: l + R fits V_HJ, R alone does not, at any action."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    obs = torch.as_tensor(rng.normal(size=(1024, OBSERVATION_DIM)).astype(np.float32))
+    l = 2.0 * obs[:, 0] + 3.0
+    values = l + 1.0 + 0.5 * obs[:, 1]
+    actions = rng.uniform(-1, 1, (1024, 2)).astype(np.float32)
+    critic = ResidualQNetwork()
+    config = CriticPretrainConfig(epochs=40, advantage_target="zero", lr=3e-3)
+    zero = lambda u, picked: torch.zeros(len(picked))  # noqa: E731
+    history = _fit_residual_critic(
+        critic, obs, actions, values - l, torch.arange(1024), zero, config, rng, log=lambda s: None
+    )
+    assert history[-1] < 0.1 * history[0]
+    with torch.no_grad():
+        other = torch.as_tensor(rng.uniform(-1, 1, (1024, 2)).astype(np.float32))
+        for u in (torch.as_tensor(actions), other):
+            r = critic(obs, u)
+            assert torch.mean((l + r - values) ** 2) < 0.05 * torch.mean((r - values) ** 2)
+            assert torch.mean((l + r - values) ** 2) < 0.1

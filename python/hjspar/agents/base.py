@@ -93,11 +93,13 @@ class Learner(Protocol):
         step: int,
         deterministic: bool = False,
         state: np.ndarray | None = None,
+        l: float | None = None,
     ) -> Decision:
         """The action applied at training step ``step`` when ``action`` is offered at ``obs``
         (``deterministic``: the safety layer's evaluation mode). ``state``: the car's true
         [x, y, v, psi], which the HJ shield reads too, for a safety layer that consults the HJ
-        value; the others ignore it."""
+        value; ``l``: the signed distance to the edge there (the env's ``lx``, the replay row's
+        l(x)), for a safety critic built on it; the others ignore them."""
         ...
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:

@@ -172,6 +172,7 @@ class SAC:
         step: int,
         deterministic: bool = False,
         state: np.ndarray | None = None,
+        l: float | None = None,
     ) -> Decision:
         """No safety layer of its own: the action passes (SafeSAC's shield is in the env)."""
         return Decision(np.asarray(action, dtype=np.float32), False, float("nan"))

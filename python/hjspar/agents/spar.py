@@ -16,13 +16,24 @@ Learning (``update``), on one replay minibatch:
    critic, y = l(x) where the episode ended (success, stuck), and at a crash the failed state's
    value ``failure_value`` in place of Q'_S (the car's centre is still 0.5-1.5 m inside the edge
    when its footprint leaves the track, so l(x') would read as a near miss);
-2. both actors: SAC's, and pi_S, a squashed Gaussian maximising the advantage with the fixed
-   entropy weight ``safety_alpha``: minimise alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x);
+2. both actors: SAC's, and pi_S, a squashed Gaussian maximising Q_S with the fixed entropy
+   weight ``safety_alpha``: minimise alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x) (R(x, u)
+   for the residual critic: V_S(x) and l(x) do not depend on u);
 3. the targets (Polyak; the safety critic's with the faster ``safety_tau``).
 
-The safety critic is one dueling network Q_S(x, u) = V_S(x) + A_S(x, u), no twin (the release;
-Appendix A found clipped double-Q of no help). Each phase's two losses share no parameters, so
-each phase is one backward pass over both. The safety discount follows the paper's 250k-step
+The safety critic (``safety_q``) is one network, no twin (Appendix A found clipped double-Q of
+no help), of one of two forms:
+
+- ``safety_critic="dueling"`` (the release): Q_S(x, u) = V_S(x) + A_S(x, u);
+- ``safety_critic="residual"`` (the release's later critic, the ``spar_residual`` preset):
+  Q_S(x, u) = l(x) + R(x, u), R learned, l(x) the same signed distance to the edge that the
+  target reads (the replay row's ``l`` at x and ``l_next`` at x', so Q'_S(x', u') =
+  l(x') + R'(x', u'); the env's ``lx`` when acting). Q_S starts at the failure margin, and R
+  learns how far the future lowers it.
+
+The target and the tests are the same for both; pi_S maximises the part of Q_S that depends on u
+(``safety_objective``: A_S, or R). Each phase's two losses share no parameters, so each phase is
+one backward pass over both. The safety discount follows the paper's 250k-step
 schedule, gamma_k = 1 - 0.15^(1 + k / 250), k = step // 1000, whatever the run's length.
 
 Departures from the release, each a switch: ``safety_actor="deterministic"`` (Algorithm 1's
@@ -62,7 +73,7 @@ from hjspar.agents.base import Decision
 from hjspar.agents.sac import SAC, SACConfig, optimizer_step
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.flat import FlatAdam, FlatParameters, flat_copy, polyak_update
-from hjspar.nn.networks import DeterministicActor, DuelingQNetwork, SquashedGaussianActor
+from hjspar.nn.networks import DeterministicActor, DuelingQNetwork, ResidualQNetwork, SquashedGaussianActor
 
 if TYPE_CHECKING:
     from hjspar.track_value import TrackValue
@@ -71,6 +82,9 @@ if TYPE_CHECKING:
 CRITIC_FORMAT = "hjspar.safety_critic"
 CRITIC_VERSION = 2  # 2: the dueling critic, and the kind of the safety actor
 SafetyActorKind = Literal["squashed_gaussian", "deterministic"]
+SafetyCriticKind = Literal["dueling", "residual"]
+SafetyCritic = DuelingQNetwork | ResidualQNetwork
+CRITIC_CLASSES: dict[str, type[SafetyCritic]] = {"dueling": DuelingQNetwork, "residual": ResidualQNetwork}
 ACTOR_CLASSES: dict[str, type[nn.Module]] = {
     "squashed_gaussian": SquashedGaussianActor,
     "deterministic": DeterministicActor,
@@ -124,6 +138,9 @@ class SPARConfig:
         safety_alpha: fixed entropy weight in the squashed-Gaussian safety actor's loss.
         safety_actor: ``"squashed_gaussian"`` (the release: u' ~ pi_S(x') in the target) or
             ``"deterministic"`` (Algorithm 1: DPG, u' = pi'_S(x') from a target actor).
+        safety_critic: ``"dueling"``, Q_S = V_S(x) + A_S(x, u) (the release), or
+            ``"residual"``, Q_S = l(x) + R(x, u) (the release's later critic; its warm start
+            needs a file of ``hjspar-pretrain critic --safety-critic residual``).
         intervention_test: ``"safety_action"``, Q_S(x, pi_S(x)) <= eps (the release), or
             ``"performance_action"``, Q_S(x, u) < eps (Algorithm 1 as printed).
         gamma_schedule: ``"paper"`` (the 250k-step schedule whatever the run length),
@@ -153,6 +170,7 @@ class SPARConfig:
     safety_tau: float = 0.05
     safety_alpha: float = 0.2
     safety_actor: SafetyActorKind = "squashed_gaussian"
+    safety_critic: SafetyCriticKind = "dueling"
     intervention_test: Literal["safety_action", "performance_action"] = "safety_action"
     gamma_schedule: Literal["paper", "run_length", "fixed"] = "paper"
     gamma_base: float = 0.15
@@ -180,6 +198,7 @@ class SPARConfig:
         if isinstance(self.sac, Mapping):
             self.sac = SACConfig(**self.sac)
         _expect_one_of("safety_actor", self.safety_actor, tuple(ACTOR_CLASSES))
+        _expect_one_of("safety_critic", self.safety_critic, tuple(CRITIC_CLASSES))
         _expect_one_of("intervention_test", self.intervention_test, ("safety_action", "performance_action"))
         _expect_one_of("gamma_schedule", self.gamma_schedule, ("paper", "run_length", "fixed"))
         if not 0 < self.safety_tau <= 1:
@@ -208,7 +227,7 @@ def _expect_one_of(name: str, value: Any, allowed: tuple[str, ...]) -> None:
 
 
 def save_safety_critic(
-    critic: DuelingQNetwork,
+    critic: SafetyCritic,
     actor: nn.Module | None,
     path: str | os.PathLike[str],
     info: Mapping[str, Any],
@@ -217,9 +236,13 @@ def save_safety_critic(
     kind = next((k for k, cls in ACTOR_CLASSES.items() if isinstance(actor, cls)), None)
     if actor is not None and kind is None:
         raise TypeError(f"actor: expected one of {sorted(ACTOR_CLASSES)}, got {type(actor).__name__}")
+    critic_kind = next((k for k, cls in CRITIC_CLASSES.items() if isinstance(critic, cls)), None)
+    if critic_kind is None:
+        raise TypeError(f"critic: expected one of {sorted(CRITIC_CLASSES)}, got {type(critic).__name__}")
     payload = {
         "format": CRITIC_FORMAT,
         "version": CRITIC_VERSION,
+        "critic_kind": critic_kind,
         "critic": _cpu_state(critic),
         "actor": None if actor is None else _cpu_state(actor),
         "actor_kind": kind,
@@ -235,8 +258,9 @@ def _cpu_state(module: nn.Module) -> dict[str, torch.Tensor]:
 
 
 def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Reads a file of :func:`save_safety_critic`: ``critic``, ``actor`` (or None),
-    ``actor_kind`` and ``info``."""
+    """Reads a file of :func:`save_safety_critic`: ``critic_kind`` (``"dueling"`` in files
+    written before the residual critic), ``critic``, ``actor`` (or None), ``actor_kind`` and
+    ``info``."""
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
@@ -247,6 +271,12 @@ def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ValueError(
             f"{path}: safety critic file version {payload.get('version')}, expected {CRITIC_VERSION} "
             "(the dueling critic): pretrain it again with hjspar-pretrain critic"
+        )
+    payload.setdefault("critic_kind", "dueling")
+    if payload["critic_kind"] not in CRITIC_CLASSES:
+        raise ValueError(
+            f"{path}: unknown safety critic kind {payload['critic_kind']!r}, expected one of "
+            f"{sorted(CRITIC_CLASSES)}"
         )
     return payload
 
@@ -275,7 +305,7 @@ class SPAR:
         self.performance = SAC(cfg.sac, features, self.device)
         self.anti_stall = self.performance.anti_stall
         self.safety_actor = ACTOR_CLASSES[cfg.safety_actor]().to(self.device)
-        self.safety_critic = DuelingQNetwork().to(self.device)
+        self.safety_critic: SafetyCritic = CRITIC_CLASSES[cfg.safety_critic]().to(self.device)
         self.safety_actor_flat = FlatParameters(self.safety_actor)
         self.safety_critic_flat = FlatParameters(self.safety_critic)
         self.safety_critic_target, self.safety_critic_target_flat = flat_copy(self.safety_critic)
@@ -295,8 +325,15 @@ class SPAR:
 
     def load_pretrained(self, path: str | os.PathLike[str]) -> dict[str, Any]:
         """Warm start: the pretrained critic into online and target (and pi_S, when the file has
-        one of the configured kind and ``pretrained_actor``)."""
+        one of the configured kind and ``pretrained_actor``). A critic of the other kind is
+        refused: a dueling V_S + A_S does not translate into l + R."""
         payload = load_safety_critic(path)
+        kind = self.config.safety_critic
+        if payload["critic_kind"] != kind:
+            raise ValueError(
+                f"{path}: a {payload['critic_kind']} safety critic, but SPAR's is {kind} "
+                f"(pretrain one with hjspar-pretrain critic --safety-critic {kind})"
+            )
         try:
             self.safety_critic.load_state_dict(payload["critic"])
             self.safety_critic_target.load_state_dict(payload["critic"])
@@ -308,6 +345,26 @@ class SPAR:
             raise ValueError(f"{path}: the safety networks do not fit SPAR's ({err})") from err
         return payload["info"]
 
+    # --- the safety critic ----------------------------------------------------------------------
+
+    def safety_q(
+        self, critic: SafetyCritic, obs: torch.Tensor, action: torch.Tensor, l: torch.Tensor | None
+    ) -> torch.Tensor:
+        """Q_S(x, u) of ``critic`` (the online or the target network); ``l``: l(x) of each row,
+        which only the residual critic reads."""
+        if isinstance(critic, ResidualQNetwork):
+            if l is None:
+                raise ValueError("safety_critic='residual': Q_S = l(x) + R(x, u) needs l(x) (the env's lx)")
+            return l + critic(obs, action)  # Q_S(x, u) = l(x) + R(x, u)
+        return critic(obs, action)  # Q_S(x, u) = V_S(x) + A_S(x, u)
+
+    def safety_objective(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """What pi_S maximises: the part of Q_S(x, u) that depends on u, A_S(x, u) or R(x, u)."""
+        critic = self.safety_critic
+        if isinstance(critic, ResidualQNetwork):
+            return critic(obs, action)  # R(x, u): l(x) does not depend on u
+        return critic.advantage(obs, action)  # A_S(x, u): V_S(x) does not
+
     # --- acting ---------------------------------------------------------------------------------
 
     def _safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
@@ -315,13 +372,19 @@ class SPAR:
             return self.safety_actor(x)
         return self.safety_actor(x, deterministic=deterministic, with_log_prob=False)[0]
 
+    def _l(self, l: float | None) -> torch.Tensor | None:
+        """l(x) of one state as the critic's input (the dueling critic does not read it)."""
+        if l is None or self.config.safety_critic != "residual":
+            return None
+        return torch.tensor([l], dtype=torch.float32, device=self.device)
+
     @torch.no_grad()
-    def safety_value(self, obs: np.ndarray) -> tuple[float, np.ndarray]:
+    def safety_value(self, obs: np.ndarray, l: float | None = None) -> tuple[float, np.ndarray]:
         """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector, at pi_S's mean action: the
-        learned V_S and the safe action."""
+        learned V_S and the safe action (``l``: l(x), for the residual critic)."""
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
         safe = self._safety_action(x, deterministic=True)
-        return float(self.safety_critic(x, safe)[0]), safe[0].cpu().numpy()
+        return float(self.safety_q(self.safety_critic, x, safe, self._l(l))[0]), safe[0].cpu().numpy()
 
     def hj_safe_control(self, state: np.ndarray | None) -> tuple[float, np.ndarray]:
         """(V_HJ, the HJ shield's safe action, floored by the anti-stall rule) at the true state."""
@@ -351,14 +414,16 @@ class SPAR:
         step: int,
         deterministic: bool = False,
         state: np.ndarray | None = None,
+        l: float | None = None,
     ) -> Decision:
         """The intervention test at ``obs`` for the performance ``action``. The test reads pi_S's
         mean action, and an intervention applies it (a sample of pi_S in training with
         ``sample_safety_action``), floored by the anti-stall rule. With ``hj_fallback``, an
         action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin;
-        before ``hj_handover_steps`` (in training) the HJ shield decides alone."""
+        before ``hj_handover_steps`` (in training) the HJ shield decides alone. ``l``: l(x) at
+        ``obs`` (the env's ``lx``), which the residual critic needs."""
         cfg = self.config
-        value, safe = self.safety_value(obs)
+        value, safe = self.safety_value(obs, l)
         if step < cfg.hj_handover_steps:
             rescue = self._hj_rescue(state, value)
             return rescue or Decision(np.asarray(action, dtype=np.float32), False, value)
@@ -367,7 +432,7 @@ class SPAR:
         else:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
             u = torch.as_tensor(action, dtype=torch.float32, device=self.device).reshape(1, -1)
-            unsafe = float(self.safety_critic(x, u)[0]) < cfg.margin
+            unsafe = float(self.safety_q(self.safety_critic, x, u, self._l(l))[0]) < cfg.margin
         if not unsafe and cfg.hj_fallback and (rescue := self._hj_rescue(state, value)):
             return rescue
         if not unsafe:
@@ -389,10 +454,9 @@ class SPAR:
         if self.features is None:
             raise ValueError("act: this SPAR agent has no feature extractor (pass features=...)")
         obs = self.features.observation(observation)
-        state = info.get("state")
-        decision = self.decide(
-            obs, self.act_features(obs, deterministic), self.total_steps, deterministic, state=state
-        )
+        state, l = info.get("state"), info.get("lx")
+        action = self.act_features(obs, deterministic)
+        decision = self.decide(obs, action, self.total_steps, deterministic, state=state, l=l)
         self.intervened = decision.intervened
         return decision.action
 
@@ -407,7 +471,8 @@ class SPAR:
     def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
         """The safety Bellman target y of every transition (no gradient)."""
         with torch.no_grad():
-            next_q = self.safety_critic_target(batch.next_obs, self._next_safety_action(batch.next_obs))
+            next_action = self._next_safety_action(batch.next_obs)
+            next_q = self.safety_q(self.safety_critic_target, batch.next_obs, next_action, batch.l_next)
             return safety_bellman_target(
                 batch.l, next_q, batch.done, gamma, batch.failure, self.config.failure_value
             )
@@ -415,19 +480,20 @@ class SPAR:
     def safety_critic_loss(self, batch: Batch, gamma: float) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         """Mean squared error of Q_S(x, u) against the safety Bellman target."""
         target = self.safety_target(batch, gamma)
-        q = self.safety_critic(batch.obs, batch.action)
+        q = self.safety_q(self.safety_critic, batch.obs, batch.action, batch.l)
         loss = ((q - target) ** 2).mean()
         return loss, {"safety_critic_loss": loss, "safety_q_values": q.mean(), "safety_target": target.mean()}
 
     def safety_actor_loss(self, batch: Batch) -> torch.Tensor:
         """alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x), averaged (-A_S(x, pi_S(x)) when
-        deterministic). V_S(x) does not depend on u, so this maximises Q_S too."""
+        deterministic; R in place of A_S for the residual critic). V_S(x) and l(x) do not depend
+        on u, so this maximises Q_S too."""
         if self.config.safety_actor == "deterministic":
-            return -self.safety_critic.advantage(batch.obs, self.safety_actor(batch.obs)).mean()
+            return -self.safety_objective(batch.obs, self.safety_actor(batch.obs)).mean()
         action, log_prob = self.safety_actor(batch.obs)
         assert log_prob is not None
-        advantage = self.safety_critic.advantage(batch.obs, action)
-        return (self.config.safety_alpha * log_prob - advantage).mean()
+        objective = self.safety_objective(batch.obs, action)
+        return (self.config.safety_alpha * log_prob - objective).mean()
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:
         """Algorithm 1's inner loop on one minibatch at training step ``step``."""

@@ -29,6 +29,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--value", type=Path, required=True, help="the track's HJ value file (hjspar-solve)")
     p.add_argument("--vae", type=Path, help="pretrained VAE of the learners (hjspar-pretrain vae)")
     p.add_argument("--critic", type=Path, help="pretrained safety critic, SPAR's warm start")
+    p.add_argument(
+        "--residual-critic",
+        type=Path,
+        help="pretrained residual safety critic, spar_residual's warm start "
+        "(hjspar-pretrain critic --safety-critic residual)",
+    )
     p.add_argument("--track", default="thruxton", help="bundled name or TUM CSV (default thruxton)")
     p.add_argument(
         "--steps", type=int, default=50_000, help="training steps per learner run (paper: 250,000)"
@@ -76,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
             value=str(args.value),
             vae=None if args.vae is None else str(args.vae),
             critic=None if args.critic is None else str(args.critic),
+            residual_critic=None if args.residual_critic is None else str(args.residual_critic),
             track=args.track,
             steps=args.steps,
             seeds=args.seeds,
@@ -87,10 +94,15 @@ def run(args: argparse.Namespace) -> int:
             last_evaluations=args.last_evaluations,
             train_overrides={"eval_max_steps": args.eval_max_steps},
         )
-        for name in ("value", "vae", "critic"):  # a report reads only the runs: it needs none of them
+        for name in (
+            "value",
+            "vae",
+            "critic",
+            "residual_critic",
+        ):  # a report reads only the runs: it needs none of them
             path = getattr(args, name)
             if path is not None and not args.report_only and not path.is_file():
-                raise ValueError(f"--{name}: no such file: {path}")
+                raise ValueError(f"--{name.replace('_', '-')}: no such file: {path}")
         if not args.report_only:
             check_track_value_file(args.value)
         check_writable_dir(args.output)

@@ -2,6 +2,7 @@
 
     hjspar-pretrain vae --data DATASET_DIR -o vae.pt
     hjspar-pretrain critic --data DATASET_DIR --vae vae.pt -o critic.pt [--value OUT.hjv [--relabel]]
+                           [--safety-critic dueling|residual]
 
 The dataset is a SafeRandom collection (``hjspar-collect``). ``vae`` also writes ``vae.png``
 (held-out frames and reconstructions); ``critic`` writes ``critic.json`` / ``critic.md`` (Table 3,
@@ -59,6 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
         default="hj",
         help="A_S's warm-start target: the nominal model's advantage (needs --value) or zero",
     )
+    critic.add_argument(
+        "--safety-critic",
+        choices=("dueling", "residual"),
+        default="dueling",
+        help="the critic to warm-start: dueling V_S + A_S (preset spar) or residual l(x) + R(x, u), "
+        "R regressed onto V_HJ - l (preset spar_residual)",
+    )
     critic.add_argument("--simulator-states", type=int, default=2000, help="0: no simulator labels")
     critic.add_argument("--records", type=int, help="a random subset of this many records (default: all)")
     critic.add_argument(
@@ -110,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                 epochs=args.epochs,
                 actor_epochs=args.actor_epochs,
                 advantage_target=args.advantage_target,
+                safety_critic=args.safety_critic,
                 simulator_states=args.simulator_states,
                 max_records=args.records,
                 relabel=args.relabel,

@@ -52,6 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR: the release's squashed-Gaussian pi_S (default) or Algorithm 1's deterministic one",
     )
     p.add_argument(
+        "--safety-critic",
+        choices=("dueling", "residual"),
+        help="SPAR: the release's dueling Q_S = V_S + A_S (default) or its later residual "
+        "Q_S = l(x) + R(x, u) (--critic from hjspar-pretrain critic --safety-critic residual)",
+    )
+    p.add_argument(
         "--hj-fallback",
         type=float,
         metavar="EPS",
@@ -131,7 +137,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         if config.agent != "saclag":
             raise ValueError("--cost-limit: only SAC-Lagrangian (--agent saclag) has a cost limit")
         config.saclag = dataclasses.replace(config.saclag, cost_limit=args.cost_limit)
-    for key in ("intervention_test", "safety_actor", "gamma_schedule"):
+    for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule"):
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
     if args.hj_fallback is not None:

@@ -66,6 +66,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_deterministic": ("SPAR, deterministic pi_S (Algorithm 1)", "spar_deterministic"),
     "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
     "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
+    "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
@@ -140,6 +141,8 @@ class Table1Config:
         value: the track's HJ value file: SafeRandom's and SafeSAC's shield; logged for the others.
         vae: the pretrained VAE (``hjspar-pretrain vae``) of every learner.
         critic: the pretrained safety critic (``hjspar-pretrain critic``): SPAR's warm start.
+        residual_critic: the warm start of the residual-critic variant (``spar_residual``;
+            ``hjspar-pretrain critic --safety-critic residual``): a dueling file does not fit it.
         track: bundled name or TUM CSV.
         steps: training steps per learner run (the paper: 250,000).
         seeds: seeds 0..seeds-1 per agent (the paper: 5).
@@ -161,6 +164,7 @@ class Table1Config:
     value: str
     vae: str | None = None
     critic: str | None = None
+    residual_critic: str | None = None
     track: str = "thruxton"
     steps: int = 50_000
     seeds: int = 3
@@ -246,11 +250,20 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     assert preset_name is not None
     if preset_name == "safesac":
         fields["margin"] = cfg.safesac_margin if margin is None else margin
+    if _residual_critic(preset_name):  # its own warm-start file: a dueling one does not fit it
+        fields["critic"] = cfg.residual_critic
     config = preset(preset_name, **fields)
     spar_margin = cfg.spar_margin if margin is None else margin
     if config.agent == "spar" and spar_margin is not None:
         config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=spar_margin))
     return config
+
+
+def _residual_critic(preset_name: str) -> bool:
+    from hjspar.training.config import PRESETS
+
+    spar = PRESETS[preset_name].get("spar")
+    return spar is not None and spar.safety_critic == "residual"
 
 
 def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:

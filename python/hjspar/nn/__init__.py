@@ -11,6 +11,7 @@ from hjspar.nn.networks import (
     DuelingQNetwork,
     QEnsemble,
     QNetwork,
+    ResidualQNetwork,
     SpeedEncoder,
     SquashedGaussianActor,
 )
@@ -30,6 +31,7 @@ __all__ = [
     "FeatureExtractor",
     "QEnsemble",
     "QNetwork",
+    "ResidualQNetwork",
     "SpeedEncoder",
     "SquashedGaussianActor",
     "select_device",

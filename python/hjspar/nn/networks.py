@@ -44,6 +44,7 @@ __all__ = [
     "DuelingQNetwork",
     "QEnsemble",
     "QNetwork",
+    "ResidualQNetwork",
     "SpeedEncoder",
     "SquashedGaussianActor",
     "mlp",
@@ -203,6 +204,29 @@ class DuelingQNetwork(nn.Module):
         """Q_S(x, u) = V_S(x) + A_S(x, u), (N,)."""
         value, advantage = self.value_and_advantage(observation, action)
         return value + advantage
+
+
+class ResidualQNetwork(nn.Module):
+    """R(x, u), the learned part of the residual safety critic Q_S(x, u) = l(x) + R(x, u) (SPAR's
+    later release): Table 2's Q function (speed encoder, regressor on [feature, action]).
+
+    l(x), the signed distance to the track edge, is not an input: SPAR adds it, from the replay
+    row or the env's info, so that Q_S starts at the failure margin and R learns only how much
+    the future lowers it (R <= 0 where the Bellman target is below l).
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.speed_encoder = SpeedEncoder()
+        self.regressor = mlp((FEATURE_DIM + ACTION_DIM, *REGRESSOR_HIDDEN, 1))
+        self._layers = linear_layers(self.regressor)
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """R(x, u), (N,)."""
+        if action.ndim != 2 or action.shape[1] != ACTION_DIM:
+            raise ValueError(f"action: expected shape (N, {ACTION_DIM}), got {tuple(action.shape)}")
+        x = torch.cat([self.speed_encoder(observation), action], dim=1)
+        return relu_chain(self._layers, x).squeeze(1)
 
 
 class BatchedLinear(nn.Module):

@@ -15,6 +15,10 @@
    - ``"hj"``: the nominal model's own, dt (<grad V, f(x, u)> - max_u' <grad V, f(x, u')>) <= 0,
      zero at the HJ safe control (Eq. 7's Hamiltonian over one control period), or
    - ``"zero"``: A_S near zero at every action (the value alone).
+   With ``safety_critic="residual"`` (the release's later critic, Q_S = l(x) + R(x, u)) the same
+   targets are fitted through R: R(x, u) onto V_HJ(x) - l(x) + A(x, u), at the record's action
+   and at a fresh uniform action, with l(x) the record's ``lx`` (the signed distance to the edge
+   that SPAR adds to R in training).
 4. Optionally warm-start the safety actor pi_S (its mean action) by regression onto the HJ optimal
    safe action of the same records (hjspar's addition, ``actor_epochs``; the release pretrains
    only the critic: ``actor_epochs=0``).
@@ -42,9 +46,9 @@ from torch.nn import functional as F
 from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar.agents.sac import make_adam
-from hjspar.agents.spar import save_safety_critic
+from hjspar.agents.spar import CRITIC_CLASSES, SafetyCritic, save_safety_critic
 from hjspar.nn.features import FeatureExtractor
-from hjspar.nn.networks import DuelingQNetwork, QNetwork, SquashedGaussianActor
+from hjspar.nn.networks import DuelingQNetwork, QNetwork, ResidualQNetwork, SquashedGaussianActor
 from hjspar.training.trainer import f1_scores
 
 THRESHOLDS = (3.0, 4.0, 5.0)
@@ -67,6 +71,8 @@ class CriticPretrainConfig:
     epochs: regression passes over the training records (the paper: 10).
     advantage_target: ``"hj"`` (the nominal model's advantage; needs the value file) or
         ``"zero"`` (module docstring).
+    safety_critic: ``"dueling"`` (V_S + A_S, SPAR's ``spar`` preset) or ``"residual"``
+        (l(x) + R(x, u), the ``spar_residual`` preset's).
     actor_epochs: passes of the safety actor's regression onto the HJ safe action (0: none, the
         release).
     gap_margin: eps of the action-gap diagnostic (held-out records with V_HJ < eps).
@@ -81,6 +87,7 @@ class CriticPretrainConfig:
 
     epochs: int = 10
     advantage_target: str = "hj"
+    safety_critic: str = "dueling"
     actor_epochs: int = 10
     gap_margin: float = 3.0
     batch_size: int = 256
@@ -99,6 +106,10 @@ class CriticPretrainConfig:
             raise ValueError(f"validation_fraction: expected in (0, 1), got {self.validation_fraction}")
         if self.advantage_target not in ("hj", "zero"):
             raise ValueError(f"advantage_target: expected 'hj' or 'zero', got {self.advantage_target!r}")
+        if self.safety_critic not in CRITIC_CLASSES:
+            raise ValueError(
+                f"safety_critic: expected one of {sorted(CRITIC_CLASSES)}, got {self.safety_critic!r}"
+            )
 
 
 def _vae_fingerprint(extractor: FeatureExtractor) -> str:
@@ -248,8 +259,9 @@ def pretrain_critic(
     value: Any = None,
     log: Callable[[str], None] = print,
 ) -> dict[str, Any]:
-    """Pretrains the dueling safety critic (and actor), writes them to ``output`` and the Table 3
-    report to ``output`` with ``.json`` and ``.md``; returns the report. ``value`` (the circuit's
+    """Pretrains the safety critic (``cfg.safety_critic``: dueling or residual) and actor, writes
+    them to ``output`` and the Table 3 report to ``output`` with ``.json`` and ``.md``; returns
+    the report. ``value`` (the circuit's
     HJ value) is needed for the ``"hj"`` advantage target and the simulator labels."""
     cfg = config or CriticPretrainConfig()
     if cfg.advantage_target == "hj" and value is None:
@@ -278,6 +290,7 @@ def pretrain_critic(
     actions = torch.as_tensor(actions_np)
     safe_actions = torch.as_tensor(safe_all[rows].astype(np.float32))
     values = torch.as_tensor(hj)
+    margins = torch.as_tensor(dataset["lx"][rows].astype(np.float32))  # l(x) of each record
     states = dataset["state"][rows].astype(np.float64)
     train = torch.as_tensor(train_rows)
     test = torch.as_tensor(test_rows)
@@ -288,11 +301,17 @@ def pretrain_critic(
             return torch.zeros(len(picked))
         return torch.as_tensor(hj_advantage(value, states[picked], u))
 
-    critic = DuelingQNetwork()
+    critic = CRITIC_CLASSES[cfg.safety_critic]()
+    # the action gap of Q_S = l + R is R's: l(x) cancels in Q_S(x, u_HJ) - Q_S(x, u)
     gap_at_init = action_gap(critic, obs[gap_rows], safe_actions[gap_rows], np.random.default_rng(cfg.seed))
-    critic_history = _fit_dueling_critic(
-        critic, obs, actions_np, values, train, advantage_target, cfg, rng, log
-    )
+    if isinstance(critic, ResidualQNetwork):
+        critic_history = _fit_residual_critic(
+            critic, obs, actions_np, values - margins, train, advantage_target, cfg, rng, log
+        )
+    else:
+        critic_history = _fit_dueling_critic(
+            critic, obs, actions_np, values, train, advantage_target, cfg, rng, log
+        )
     actor = SquashedGaussianActor()
     actor_history = _minimise(
         actor,
@@ -321,12 +340,13 @@ def pretrain_critic(
         log,
     )
 
-    q_test = _batched(lambda i: critic(obs[test[i]], actions[test[i]]), len(test))
+    q_test = _batched(lambda i: safety_q(critic, obs[test[i]], actions[test[i]], margins[test[i]]), len(test))
     hj_test = hj[test_rows]
     gap_rng = lambda: np.random.default_rng(cfg.seed)  # noqa: E731 - the same random actions for each critic
     report: dict[str, Any] = {
         "records": {"train": len(train_rows), "held_out": len(test_rows)},
         "advantage_target": cfg.advantage_target,
+        "safety_critic": cfg.safety_critic,
         "labels": _label_source(dataset, value, cfg),
         "actor_pretrained": cfg.actor_epochs > 0,
         "critic_mse": critic_history,
@@ -383,6 +403,37 @@ def _label_source(dataset: Any, value: Any, cfg: CriticPretrainConfig) -> dict[s
     return {"from": "relabelled", "value_preset": params.preset, "lookup": params.lookup}
 
 
+def safety_q(critic: SafetyCritic, obs: torch.Tensor, action: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
+    """Q_S(x, u): V_S(x) + A_S(x, u), or l(x) + R(x, u) for the residual critic (as SPAR reads it)."""
+    return l + critic(obs, action) if isinstance(critic, ResidualQNetwork) else critic(obs, action)
+
+
+def _fit_residual_critic(
+    critic: ResidualQNetwork,
+    obs: torch.Tensor,
+    actions: np.ndarray,
+    residuals: torch.Tensor,
+    train: torch.Tensor,
+    advantage_target: Callable[[np.ndarray, np.ndarray], torch.Tensor],
+    cfg: CriticPretrainConfig,
+    rng: np.random.Generator,
+    log: Callable[[str], None],
+) -> list[float]:
+    """R(x, u) onto V_HJ(x) - l(x) + A(x, u) at the record's action and at a fresh uniform action:
+    Q_S = l + R then fits the dueling critic's targets, and the dataset's actions are no label."""
+
+    def loss_of(idx: torch.Tensor) -> torch.Tensor:
+        picked = idx.numpy()
+        random_actions = rng.uniform(-1, 1, size=(len(idx), 2)).astype(np.float32)
+        executed = critic(obs[idx], torch.as_tensor(actions[picked]))
+        random = critic(obs[idx], torch.as_tensor(random_actions))
+        return F.mse_loss(executed, residuals[idx] + advantage_target(actions[picked], picked)) + F.mse_loss(
+            random, residuals[idx] + advantage_target(random_actions, picked)
+        )
+
+    return _minimise(critic, loss_of, train, cfg.epochs, cfg.batch_size, cfg.lr, rng, "critic", log)
+
+
 def _fit_dueling_critic(
     critic: DuelingQNetwork,
     obs: torch.Tensor,
@@ -412,7 +463,7 @@ def _fit_dueling_critic(
 
 
 def _simulator_report(
-    critic: DuelingQNetwork,
+    critic: SafetyCritic,
     actor: SquashedGaussianActor,
     extractor: FeatureExtractor,
     dataset: Any,
@@ -435,8 +486,9 @@ def _simulator_report(
     env = RacingEnv(track=dataset.metadata.get("track", "thruxton"))
     x = torch.as_tensor(extractor.encode_crops(render_crops(env, states), states[:, 2]))
     env.close()
+    l = torch.as_tensor(value.track.signed_distance(states[:, :2]), dtype=torch.float32)  # the env's lx
     with torch.no_grad():
-        v_critic = critic(x, actor(x, deterministic=True, with_log_prob=False)[0]).numpy()
+        v_critic = safety_q(critic, x, actor(x, deterministic=True, with_log_prob=False)[0], l).numpy()
     hj = np.nan_to_num(value.interpolate(states), nan=-1.0)
     return {
         "simulator": {
@@ -466,6 +518,7 @@ def write_report(report: dict[str, Any], output: Path) -> None:
         json.dump(report, f, indent=2)
     lines = ["# Pretrained safety critic (Table 3)", ""]
     lines += [
+        f"Safety critic: {report.get('safety_critic', 'dueling')}. "
         f"Held-out records: {report['records']['held_out']}; MAE against the HJ value "
         f"{report['held_out_mae']:.3f} m.",
         "",

@@ -14,6 +14,10 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_critic_warm_start``: SPAR warm-starting the critic only, pi_S from scratch (the release's
   warm start; ``spar`` also starts pi_S from the pretrained file's safety actor, hjspar's addition).
 - ``spar_deterministic``: SPAR with Algorithm 1's deterministic pi_S and its target actor.
+- ``spar_hj_fallback``, ``spar_hj_handover``: hjspar's variants consulting the static HJ value
+  (``hjspar.agents.spar``).
+- ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
+  (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
   env's per-step cost and a multiplier keeping it under 25 per 1,000 steps; no shield, no penalty.
 """
@@ -213,6 +217,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_handover_steps=25_000),
+    },
+    "spar_residual": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(safety_critic="residual"),
     },
     "saclag": {"agent": "saclag", "penalty": None},
 }

@@ -320,7 +320,8 @@ class Trainer:
         if self.step < self.config.random_steps:
             action = self.rng.uniform(EXPLORATION_LOW, EXPLORATION_HIGH).astype(np.float32)
             return Decision(self.learner.anti_stall.apply(action, float(obs[-1])), False, math.nan)
-        return self.learner.decide(obs, self.learner.act_features(obs), self.step, state=ep.state)
+        action = self.learner.act_features(obs)
+        return self.learner.decide(obs, action, self.step, state=ep.state, l=ep.l)
 
     def _update(self, batch: Batch) -> None:
         self.last_losses = self.learner.update(batch, self.step + 1)
