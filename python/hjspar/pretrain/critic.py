@@ -261,8 +261,8 @@ def pretrain_critic(
 ) -> dict[str, Any]:
     """Pretrains the safety critic (``cfg.safety_critic``: dueling or residual) and actor, writes
     them to ``output`` and the Table 3 report to ``output`` with ``.json`` and ``.md``; returns
-    the report. ``value`` (the circuit's
-    HJ value) is needed for the ``"hj"`` advantage target and the simulator labels."""
+    the report. ``value`` (the circuit's HJ value) is needed for the ``"hj"`` advantage target
+    and the simulator labels."""
     cfg = config or CriticPretrainConfig()
     if cfg.advantage_target == "hj" and value is None:
         raise ValueError("advantage_target 'hj' needs the circuit's HJ value (--value)")
