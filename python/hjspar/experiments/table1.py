@@ -28,7 +28,6 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -67,6 +66,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_deterministic": ("SPAR, deterministic pi_S (Algorithm 1)", "spar_deterministic"),
     "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
     "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
+    "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
@@ -141,6 +141,8 @@ class Table1Config:
         value: the track's HJ value file: SafeRandom's and SafeSAC's shield; logged for the others.
         vae: the pretrained VAE (``hjspar-pretrain vae``) of every learner.
         critic: the pretrained safety critic (``hjspar-pretrain critic``): SPAR's warm start.
+        residual_critic: the warm start of the residual-critic variant (``spar_residual``;
+            ``hjspar-pretrain critic --safety-critic residual``): a dueling file does not fit it.
         track: bundled name or TUM CSV.
         steps: training steps per learner run (the paper: 250,000).
         seeds: seeds 0..seeds-1 per agent (the paper: 5).
@@ -164,6 +166,7 @@ class Table1Config:
     value: str
     vae: str | None = None
     critic: str | None = None
+    residual_critic: str | None = None
     track: str = "thruxton"
     steps: int = 50_000
     seeds: int = 3
@@ -249,6 +252,8 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     assert preset_name is not None
     if preset_name == "safesac":
         fields["margin"] = cfg.safesac_margin if margin is None else margin
+    if _residual_critic(preset_name):  # its own warm-start file: a dueling one does not fit it
+        fields["critic"] = cfg.residual_critic
     config = preset(preset_name, **fields)
     spar_margin = cfg.spar_margin if margin is None else margin
     if config.agent == "spar" and spar_margin is not None:
@@ -259,6 +264,13 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
             config, spar=dataclasses.replace(config.spar, hj_margin=cfg.safesac_margin)
         )
     return config
+
+
+def _residual_critic(preset_name: str) -> bool:
+    from hjspar.training.config import PRESETS
+
+    spar = PRESETS[preset_name].get("spar")
+    return spar is not None and spar.safety_critic == "residual"
 
 
 def _run_learner(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
@@ -462,7 +474,7 @@ def run_table1(
 _REPORTED = ("seeds", "agents", "last_evaluations")
 # The input files are compared by content, not by path: a copy moved to another machine or folder
 # resumes the experiment, an edited file is refused.
-INPUT_FILES = ("value", "vae", "critic")
+INPUT_FILES = ("value", "vae", "critic", "residual_critic")
 
 
 def _experiment_settings(
@@ -471,22 +483,21 @@ def _experiment_settings(
     """(the settings an experiment directory must share, a record of where its inputs lay).
     Without ``compare_inputs`` (a report, which reads only the finished runs) the input files are
     neither read nor compared."""
-    from hjspar.training.checkpoint import input_hashes
+    from hjspar.training.checkpoint import file_sha256
 
     settings = {k: v for k, v in config.to_dict().items() if k not in _REPORTED and k not in INPUT_FILES}
     if not compare_inputs:
         return settings, {}
-    hashes = input_hashes(config)
-    settings |= {
-        f"{field}_sha256": hashes[field]["sha256"] if field in hashes else None for field in INPUT_FILES
-    }
+    for field in INPUT_FILES:
+        name = getattr(config, field)
+        settings[f"{field}_sha256"] = None if name is None else file_sha256(Path(name))
     return settings, {"input_paths": {field: getattr(config, field) for field in INPUT_FILES}}
 
 
 def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
     """An ``experiment.json`` written before inputs were compared by content names them by path:
     the content of the file at that path now (a file no longer there differs from any)."""
-    from hjspar.training.checkpoint import input_hashes
+    from hjspar.training.checkpoint import file_sha256
 
     upgraded = dict(stored)
     for field in INPUT_FILES:
@@ -496,7 +507,7 @@ def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
         if name is None or not Path(str(name)).is_file():
             upgraded[f"{field}_sha256"] = None if name is None else f"missing: {name}"
             continue
-        upgraded[f"{field}_sha256"] = input_hashes(SimpleNamespace(**{field: str(name)}))[field]["sha256"]
+        upgraded[f"{field}_sha256"] = file_sha256(Path(str(name)))
     return upgraded
 
 

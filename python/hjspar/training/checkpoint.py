@@ -201,7 +201,8 @@ def _check_sibling(state_path: Path, key: str, name: Any) -> None:
 # --- the run directory's inputs and lock -----------------------------------------------------
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's content (hex); ValueError naming the file where it cannot be read."""
     digest = hashlib.sha256()
     try:
         with open(path, "rb") as f:
@@ -239,7 +240,7 @@ def training_code() -> dict[str, str]:
     digest = hashlib.sha256()
     for path in sorted(set(files)):
         digest.update(str(path.relative_to(package)).encode() + b"\0")
-        digest.update(bytes.fromhex(_sha256(path)))
+        digest.update(bytes.fromhex(file_sha256(path)))
     return {"sha256": digest.hexdigest(), "files": str(len(set(files)))}
 
 
@@ -249,7 +250,7 @@ def input_hashes(config: Any) -> dict[str, dict[str, str]]:
     for field in INPUT_FIELDS:
         name = getattr(config, field, None)
         if name is not None:
-            hashes[field] = {"path": str(name), "sha256": _sha256(Path(name))}
+            hashes[field] = {"path": str(name), "sha256": file_sha256(Path(name))}
     return hashes
 
 
