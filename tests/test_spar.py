@@ -245,6 +245,31 @@ def test_the_hj_shield_decides_alone_until_the_handover(oval_value: Any) -> None
         SPARConfig(hj_handover_steps=-1)
 
 
+def test_inside_the_hj_shield_v_hj_decides_first_even_where_spar_would_rescue(oval_value: Any) -> None:
+    obs = np.zeros(OBSERVATION_DIM, np.float32)
+    obs[-1] = 10.0
+    track = oval_value.track
+    centre = np.array([*track.position(0.0), 10.0, track.heading(0.0)])  # V_HJ 5.4
+    at_edge = centre + [0.0, 0.0, 0.0, np.pi / 2]  # V_HJ 2.4
+    offered = np.array([0.2, 0.4], np.float32)
+    variants = {
+        "shield": SPAR(SPARConfig(margin=3.0, hj_shield=True, hj_margin=4.0), hj_value=oval_value),
+        "fallback": SPAR(SPARConfig(margin=3.0, hj_fallback=True, hj_margin=4.0), hj_value=oval_value),
+    }
+    for spar in variants.values():
+        _set_critic(spar, -100.0)  # the learned value: unsafe everywhere, so pi_S would rescue
+        _set_safety_actor(spar, 0.5)
+    shield = [variants["shield"].decide(obs, offered, 10_000, True, state=s) for s in (centre, at_edge)]
+    fallback = [variants["fallback"].decide(obs, offered, 10_000, True, state=s) for s in (centre, at_edge)]
+    assert all(d.intervened for d in shield + fallback)
+    assert [d.hj_control for d in shield] == [False, True]  # pi_S where V_HJ >= 4, the HJ control below
+    assert [d.hj_control for d in fallback] == [False, False]  # the fallback leaves pi_S's rescues alone
+    np.testing.assert_allclose(shield[0].action, fallback[0].action)
+    _set_critic(variants["shield"], 100.0)  # the learned value: safe everywhere
+    passed = [variants["shield"].decide(obs, offered, 10_000, True, state=s) for s in (centre, at_edge)]
+    assert [d.intervened for d in passed] == [False, True] and passed[1].hj_control
+
+
 def test_an_intervention_at_rest_creeps_instead_of_braking() -> None:
     obs = np.zeros(OBSERVATION_DIM, np.float32)  # speed 0
     action = np.array([0.5, 0.5], np.float32)
@@ -331,6 +356,10 @@ def test_the_train_cli_sets_the_hj_variants() -> None:
     )
     assert config.spar.hj_fallback and config.spar.hj_handover_steps == 9000
     assert config.spar.hj_threshold == 5.5 and config.spar.margin == 3.0
+    shield = config_from_args(build_parser().parse_args([*argv, "--hj-shield", "4.5"]))
+    assert shield.spar.hj_shield and not shield.spar.hj_fallback and shield.spar.hj_threshold == 4.5
+    with pytest.raises(ValueError, match="share one eps"):
+        config_from_args(build_parser().parse_args([*argv, "--hj-shield", "4.5", "--hj-fallback", "5"]))
     plain = config_from_args(build_parser().parse_args(argv))
     assert not plain.spar.uses_hj_value and plain.spar.hj_threshold == 3.0
 

@@ -163,9 +163,11 @@ def test_the_spar_margin_reaches_every_spar_variant_only(oval_value_file: Path) 
 
 def test_the_hj_variants_test_v_hj_at_the_static_shields_margin(oval_value_file: Path) -> None:
     config = Table1Config(value=str(oval_value_file), critic="critic.pt", track="oval", safesac_margin=4.5)
-    fallback, handover, spar = (
-        _train_config(config, Job(a, 0)) for a in ("spar_hj_fallback@3.5", "spar_hj_handover", "spar")
+    fallback, handover, shield, spar = (
+        _train_config(config, Job(a, 0))
+        for a in ("spar_hj_fallback@3.5", "spar_hj_handover", "spar_hj_shield", "spar")
     )
+    assert shield.spar.hj_shield and shield.spar.hj_threshold == 4.5 and shield.spar.margin == 3.0
     assert fallback.spar.margin == 3.5 and fallback.spar.hj_threshold == 4.5  # SPAR's own eps stays its
     assert handover.spar.margin == 3.0 and handover.spar.hj_threshold == 4.5
     assert spar.spar.hj_margin is None  # the variants without the HJ value are untouched

@@ -40,7 +40,7 @@ Departures from the release, each a switch: ``safety_actor="deterministic"`` (Al
 deterministic policy gradient with a target actor), ``gamma_schedule="run_length"`` (the schedule
 compressed into the run), ``failure_value=None`` (y = l(x) at a crash too).
 
-hjspar's variants, both consulting the static HJ value V_HJ of the true state (as SafeSAC's
+hjspar's variants, each consulting the static HJ value V_HJ of the true state (as SafeSAC's
 shield does):
 
 - ``hj_fallback``: where the learned value lets the performance action pass but V_HJ is below
@@ -52,6 +52,10 @@ shield does):
   (V_HJ < ``hj_margin``, its safe control); its interventions are stored and train Q_S and pi_S,
   so that pi_S has learned from rescues on the real car before it acts. From then on SPAR's own
   test and pi_S decide.
+- ``hj_shield``: SPAR inside the static shield: wherever V_HJ < ``hj_margin`` the HJ safe control,
+  whatever SPAR's test says; elsewhere SPAR's test and pi_S. The fallback leaves pi_S's own
+  rescues to pi_S, and a pi_S still learning rescues badly: the shield keeps the static value's
+  guarantee whole, while SPAR may still intervene where V_HJ calls the state safe.
 """
 
 from __future__ import annotations
@@ -160,8 +164,9 @@ class SPARConfig:
             Needs the track's value file (``TrainConfig.value``).
         hj_handover_steps: hjspar's variant (module docstring): the HJ shield decides until
             this training step, then SPAR's own test and pi_S (0: from the start).
-        hj_margin: eps of the fallback's and the handover's test on V_HJ, in metres; None:
-            ``margin``.
+        hj_shield: hjspar's variant (module docstring): the HJ safe control wherever V_HJ of the
+            true state is below ``hj_margin``, before SPAR's own test.
+        hj_margin: eps of the variants' test on V_HJ, in metres; None: ``margin``.
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -182,12 +187,13 @@ class SPARConfig:
     sample_safety_action: bool = False
     hj_fallback: bool = False
     hj_handover_steps: int = 0
+    hj_shield: bool = False
     hj_margin: float | None = None
 
     @property
     def uses_hj_value(self) -> bool:
         """Whether a variant consults the static HJ value at the true state."""
-        return self.hj_fallback or self.hj_handover_steps > 0
+        return self.hj_fallback or self.hj_shield or self.hj_handover_steps > 0
 
     @property
     def hj_threshold(self) -> float:
@@ -297,7 +303,7 @@ class SPAR:
     ) -> None:
         self.config = cfg = config or SPARConfig()
         if cfg.uses_hj_value and hj_value is None:
-            raise ValueError("SPAR's HJ fallback and handover need the track's HJ value file (--value)")
+            raise ValueError("SPAR's HJ variants need the track's HJ value file (--value)")
         self.hj_value = hj_value
         self.features = features
         self.device = torch.device(device)
@@ -391,9 +397,7 @@ class SPAR:
         from hjspar.wrappers.shield import safe_actions
 
         if self.hj_value is None or state is None:
-            raise ValueError(
-                "hj_fallback, hj_handover_steps: decide needs the car's true state and the HJ value"
-            )
+            raise ValueError("SPAR's HJ variants: decide needs the car's true state and the HJ value")
         states = np.asarray(state, np.float64).reshape(1, -1)
         v, safe = safe_actions(self.hj_value, states, self.anti_stall.speed, self.anti_stall.accel)
         return float(v[0]), safe[0]
@@ -420,13 +424,16 @@ class SPAR:
         mean action, and an intervention applies it (a sample of pi_S in training with
         ``sample_safety_action``), floored by the anti-stall rule. With ``hj_fallback``, an
         action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin;
-        before ``hj_handover_steps`` (in training) the HJ shield decides alone. ``l``: l(x) at
+        before ``hj_handover_steps`` (in training) the HJ shield decides alone; with
+        ``hj_shield`` it decides first wherever V_HJ(state) < hj_margin. ``l``: l(x) at
         ``obs`` (the env's ``lx``), which the residual critic needs."""
         cfg = self.config
         value, safe = self.safety_value(obs, l)
         if step < cfg.hj_handover_steps:
             rescue = self._hj_rescue(state, value)
             return rescue or Decision(np.asarray(action, dtype=np.float32), False, value)
+        if cfg.hj_shield and (rescue := self._hj_rescue(state, value)):
+            return rescue
         if cfg.intervention_test == "safety_action":
             unsafe = value <= cfg.margin
         else:

@@ -64,10 +64,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR variant: the HJ safe control where V_S lets the action pass but V_HJ < EPS (m)",
     )
     p.add_argument(
+        "--hj-shield",
+        type=float,
+        metavar="EPS",
+        help="SPAR variant: the HJ safe control wherever V_HJ < EPS (m), before SPAR's own test",
+    )
+    p.add_argument(
         "--hj-handover",
         type=int,
         metavar="STEPS",
-        help="SPAR variant: the HJ shield (eps: --hj-fallback, else --margin) decides until STEPS",
+        help="SPAR variant: the HJ shield (eps: --hj-fallback's or --hj-shield's, else --margin) "
+        "decides until STEPS",
     )
     p.add_argument(
         "--gamma-schedule",
@@ -140,8 +147,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule"):
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
+    if args.hj_fallback is not None and args.hj_shield is not None and args.hj_fallback != args.hj_shield:
+        raise ValueError(
+            f"--hj-fallback {args.hj_fallback:g} and --hj-shield {args.hj_shield:g}: "
+            "the variants share one eps on V_HJ; give the same value"
+        )
     if args.hj_fallback is not None:
         config.spar = dataclasses.replace(config.spar, hj_fallback=True, hj_margin=args.hj_fallback)
+    if args.hj_shield is not None:
+        config.spar = dataclasses.replace(config.spar, hj_shield=True, hj_margin=args.hj_shield)
     if args.hj_handover is not None:
         config.spar = dataclasses.replace(config.spar, hj_handover_steps=args.hj_handover)
     return config

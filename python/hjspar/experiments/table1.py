@@ -65,6 +65,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_critic_warm_start": ("SPAR, critic warm start only (pi_S from scratch)", "spar_critic_warm_start"),
     "spar_deterministic": ("SPAR, deterministic pi_S (Algorithm 1)", "spar_deterministic"),
     "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
+    "spar_hj_shield": ("SPAR inside the HJ shield", "spar_hj_shield"),
     "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
@@ -259,7 +260,7 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     if config.agent == "spar" and spar_margin is not None:
         config = dataclasses.replace(config, spar=dataclasses.replace(config.spar, margin=spar_margin))
     if config.agent == "spar" and config.spar.uses_hj_value and config.spar.hj_margin is None:
-        # the HJ fallback and handover test V_HJ at the static shield's eps on this value, SafeSAC's
+        # the HJ fallback, shield and handover test V_HJ at the static shield's eps here, SafeSAC's
         config = dataclasses.replace(
             config, spar=dataclasses.replace(config.spar, hj_margin=cfg.safesac_margin)
         )
@@ -501,9 +502,9 @@ def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
 
     upgraded = dict(stored)
     for field in INPUT_FILES:
-        name = stored.get(field)
-        if f"{field}_sha256" in stored or field not in stored:
+        if f"{field}_sha256" in stored:
             continue
+        name = stored.get(field)  # absent: older than the setting, whose default is no file
         if name is None or not Path(str(name)).is_file():
             upgraded[f"{field}_sha256"] = None if name is None else f"missing: {name}"
             continue

@@ -14,8 +14,8 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_critic_warm_start``: SPAR warm-starting the critic only, pi_S from scratch (the release's
   warm start; ``spar`` also starts pi_S from the pretrained file's safety actor, hjspar's addition).
 - ``spar_deterministic``: SPAR with Algorithm 1's deterministic pi_S and its target actor.
-- ``spar_hj_fallback``, ``spar_hj_handover``: hjspar's variants consulting the static HJ value
-  (``hjspar.agents.spar``).
+- ``spar_hj_fallback``, ``spar_hj_shield``, ``spar_hj_handover``: hjspar's variants consulting
+  the static HJ value (``hjspar.agents.spar``).
 - ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
@@ -172,7 +172,7 @@ class TrainConfig:
             raise ValueError("value: SafeSAC needs the HJ value file of its shield (--value)")
         if self.agent == "spar" and self.spar.uses_hj_value and self.value is None:
             raise ValueError(
-                "value: SPAR's HJ fallback and handover need the track's HJ value file (--value)"
+                "value: SPAR's HJ fallback, shield and handover need the track's HJ value file (--value)"
             )
         if self.agent == "spar" and self.warm_start and self.critic is None:
             raise ValueError(
@@ -212,6 +212,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_fallback=True),
+    },
+    "spar_hj_shield": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(hj_shield=True),
     },
     "spar_hj_handover": {
         "agent": "spar",
