@@ -45,15 +45,15 @@ static_assert(kLanes <= kSamplePadding, "sampled models must pad their samples f
 
 // Lines per chunk of a sweep. A thread walks a chunk's lines in order, so the interfaces it
 // shares with the next line along an outer axis are computed once; only a chunk's first lines
-// along each axis compute them twice. A few chunks per thread, dealt out dynamically, keep a
-// thread descheduled on a shared machine from stalling the rest.
-inline int64_t chunk_lines(int64_t lines) {
+// along each axis compute them twice. A few chunks per thread (per_thread), dealt out
+// dynamically, keep a thread descheduled on a shared machine from stalling the rest.
+inline int64_t chunk_lines(int64_t lines, int64_t per_thread = 4) {
 #ifdef _OPENMP
   const int64_t threads = omp_get_max_threads();
 #else
   const int64_t threads = 1;
 #endif
-  const int64_t chunks = threads > 1 ? 4 * threads : 1;
+  const int64_t chunks = threads > 1 ? per_thread * threads : 1;
   return std::max<int64_t>(1, (lines + chunks - 1) / chunks);
 }
 
@@ -308,6 +308,37 @@ T update_line(const Dyn& dyn, const LineContext<T, D>& ctx, LineScratch<T, D, W>
   return change;
 }
 
+// GCC's first scheduling pass (off by default on x86) with register-pressure awareness, for the
+// interface kernels: a WENO5 interface is a chain of about 65 cycles of latency over some 90
+// vector operations, more than the out-of-order window holds for two interfaces at once, so
+// the order the instructions come in matters. Scheduling changes no result.
+#if defined(__GNUC__) && !defined(__clang__)
+#define HJSPAR_SCHEDULE_INSNS gnu::optimize("schedule-insns", "sched-pressure")
+#else
+#define HJSPAR_SCHEDULE_INSNS
+#endif
+
+// The interfaces of a stencil given by lines, node by node: lines[j + W - 1][c] is v[i + j] for
+// j in [1 - W, W], the interface i + 1/2's stencil at node c (the lines along an outer axis, or
+// shifted views of one padded line). Not inlined, so that an interface's derivatives come from
+// the same machine code whether it is carried or computed again (inlined copies may fuse
+// multiply-adds differently, and 1 and 2 threads must agree bit for bit).
+template <class Scheme, class T>
+[[gnu::noinline, HJSPAR_SCHEDULE_INSNS]] void interfaces_between_lines(const T* const* lines, int64_t n_pad, T inv_dx,
+                                                                      T* __restrict plus_left,
+                                                                      T* __restrict minus_right) {
+  constexpr int W = Scheme::kWidth;
+  // ivdep rather than omp simd in the interface loops: under omp simd GCC keeps the stencil
+  // accessor in per-lane memory and leaves the loop scalar.
+#pragma GCC ivdep
+  for (int64_t c = 0; c < n_pad; ++c) {
+    auto at = [=](int j) { return lines[j + W - 1][c]; };
+    const auto d = Scheme::template interface<T>(at, inv_dx);
+    plus_left[c] = d.plus_left;
+    minus_right[c] = d.minus_right;
+  }
+}
+
 // The last axis of one line: pads it with W ghost nodes on each side, then evaluates every
 // interface c - 1/2 for c in [0, n_last], giving D+ at node c - 1 and D- at node c (rounded up
 // to whole SIMD lanes, so no interface falls into a scalar remainder loop).
@@ -327,33 +358,9 @@ void differentiate_along_line(const Grid& g, const T* row, int64_t n_last, T inv
   T* dm = s.d_minus() + (D - 1) * s.stride;
   T* dp = s.d_plus() + (D - 1) * s.stride;
   const T* left = pad + W - 1;  // left[c] is node c - 1, the interface's left node
-  const int64_t interfaces = padded_length(n_last + 1);
-  // ivdep rather than omp simd in the interface loops: under omp simd GCC keeps the stencil
-  // accessor in per-lane memory and leaves the loop scalar.
-#pragma GCC ivdep
-  for (int64_t c = 0; c < interfaces; ++c) {
-    auto at = [=](int j) { return left[c + j]; };
-    const auto d = Scheme::template interface<T>(at, inv_dx);
-    dp[c - 1] = d.plus_left;
-    dm[c] = d.minus_right;
-  }
-}
-
-// The interfaces between consecutive lines of a stencil along an outer axis, node by node:
-// lines[j + W - 1][c] is v[i + j][c] for j in [1 - W, W]. Not inlined, so that an interface's
-// derivatives come from the same machine code whether it is carried or computed again (inlined
-// copies may fuse multiply-adds differently, and 1 and 2 threads must agree bit for bit).
-template <class Scheme, class T>
-[[gnu::noinline]] void interfaces_between_lines(const T* const* lines, int64_t n_pad, T inv_dx,
-                                                T* __restrict plus_left, T* __restrict minus_right) {
-  constexpr int W = Scheme::kWidth;
-#pragma GCC ivdep
-  for (int64_t c = 0; c < n_pad; ++c) {
-    auto at = [=](int j) { return lines[j + W - 1][c]; };
-    const auto d = Scheme::template interface<T>(at, inv_dx);
-    plus_left[c] = d.plus_left;
-    minus_right[c] = d.minus_right;
-  }
+  const T* shifted[2 * W];       // shifted[j + W - 1][c] = left[c + j]
+  for (int j = 1 - W; j <= W; ++j) shifted[j + W - 1] = left + j;
+  interfaces_between_lines<Scheme>(shifted, padded_length(n_last + 1), inv_dx, dp - 1, dm);
 }
 
 // Outer axis k of one line at index i along k: D+ from the interface i + 1/2, D- from i - 1/2.
