@@ -212,7 +212,9 @@ T first_order_plane_sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& ax
   const bool periodic_rows = g.periodic()[D - 2], periodic_cols = g.periodic()[D - 1];
   T inv_dx[D];
   for (int k = 0; k < D; ++k) inv_dx[k] = T(1.0 / g.spacing()[k]);
-  const int64_t per_chunk = chunk_lines(items);
+  // Planes carry nothing from one to the next, so small chunks cost nothing and even out the
+  // threads' shares at the end of a sweep (4 chunks per thread left one thread up to 1/8 idle).
+  const int64_t per_chunk = chunk_lines(items, 32);
   const int64_t chunks = (items + per_chunk - 1) / per_chunk;
   T max_change = 0;
 
