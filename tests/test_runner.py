@@ -89,6 +89,16 @@ def test_a_directory_holds_one_experiment(tmp_path: Path) -> None:
     assert runner.changed_settings({}, {"new": 1}, {}) == ["new"]  # no default: never the same
 
 
+def test_an_unreadable_settings_file_is_refused_in_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "experiment.json"
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="experiment.json: not readable as the experiment's settings"):
+        runner.check_same_settings(path, {"steps": 5}, {})
+    path.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="experiment.json: expected a JSON object"):
+        runner.check_same_settings(path, {"steps": 5}, {})
+
+
 def test_workers_must_be_positive(tmp_path: Path) -> None:
     load, save = _store(tmp_path)
     with pytest.raises(ValueError, match="workers must be at least 1"):

@@ -223,13 +223,18 @@ def test_the_hj_fallback_needs_a_value_and_the_true_state(oval_value: Any) -> No
         SPARConfig(hj_margin=float("nan"))
 
 
-def test_the_hj_shield_decides_alone_until_the_handover(oval_value: Any) -> None:
+def _safe_and_unsafe_states(oval_value: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(an observation at 10 m/s, a state with V_HJ 5.4 m, one with V_HJ 2.4 m, an offered action)."""
     obs = np.zeros(OBSERVATION_DIM, np.float32)
     obs[-1] = 10.0
     track = oval_value.track
     centre = np.array([*track.position(0.0), 10.0, track.heading(0.0)])  # V_HJ 5.4
-    at_edge = centre + [0.0, 0.0, 0.0, np.pi / 2]  # V_HJ 2.4
-    offered = np.array([0.2, 0.4], np.float32)
+    at_edge = centre + [0.0, 0.0, 0.0, np.pi / 2]  # V_HJ 2.4: heading straight at the edge
+    return obs, centre, at_edge, np.array([0.2, 0.4], np.float32)
+
+
+def test_the_hj_shield_decides_alone_until_the_handover(oval_value: Any) -> None:
+    obs, centre, at_edge, offered = _safe_and_unsafe_states(oval_value)
     spar = SPAR(SPARConfig(margin=3.0, hj_handover_steps=100, hj_margin=4.0), hj_value=oval_value)
     _set_safety_actor(spar, -0.5)
     for learned, before, after in (
@@ -246,12 +251,7 @@ def test_the_hj_shield_decides_alone_until_the_handover(oval_value: Any) -> None
 
 
 def test_inside_the_hj_shield_v_hj_decides_first_even_where_spar_would_rescue(oval_value: Any) -> None:
-    obs = np.zeros(OBSERVATION_DIM, np.float32)
-    obs[-1] = 10.0
-    track = oval_value.track
-    centre = np.array([*track.position(0.0), 10.0, track.heading(0.0)])  # V_HJ 5.4
-    at_edge = centre + [0.0, 0.0, 0.0, np.pi / 2]  # V_HJ 2.4
-    offered = np.array([0.2, 0.4], np.float32)
+    obs, centre, at_edge, offered = _safe_and_unsafe_states(oval_value)
     variants = {
         "shield": SPAR(SPARConfig(margin=3.0, hj_shield=True, hj_margin=4.0), hj_value=oval_value),
         "fallback": SPAR(SPARConfig(margin=3.0, hj_fallback=True, hj_margin=4.0), hj_value=oval_value),

@@ -100,6 +100,7 @@ __all__ = [
     "load_safety_critic",
     "safety_bellman_target",
     "safety_gamma",
+    "safety_q",
     "save_safety_critic",
 ]
 
@@ -232,6 +233,17 @@ def _expect_one_of(name: str, value: Any, allowed: tuple[str, ...]) -> None:
         raise ValueError(f"{name}: expected one of {allowed}, got {value!r}")
 
 
+def safety_q(
+    critic: SafetyCritic, obs: torch.Tensor, action: torch.Tensor, l: torch.Tensor | None
+) -> torch.Tensor:
+    """Q_S(x, u) of a safety critic; ``l``: l(x) of each row, which only the residual critic reads."""
+    if isinstance(critic, ResidualQNetwork):
+        if l is None:
+            raise ValueError("safety_critic='residual': Q_S = l(x) + R(x, u) needs l(x) (the env's lx)")
+        return l + critic(obs, action)  # Q_S(x, u) = l(x) + R(x, u)
+    return critic(obs, action)  # Q_S(x, u) = V_S(x) + A_S(x, u)
+
+
 def save_safety_critic(
     critic: SafetyCritic,
     actor: nn.Module | None,
@@ -356,13 +368,8 @@ class SPAR:
     def safety_q(
         self, critic: SafetyCritic, obs: torch.Tensor, action: torch.Tensor, l: torch.Tensor | None
     ) -> torch.Tensor:
-        """Q_S(x, u) of ``critic`` (the online or the target network); ``l``: l(x) of each row,
-        which only the residual critic reads."""
-        if isinstance(critic, ResidualQNetwork):
-            if l is None:
-                raise ValueError("safety_critic='residual': Q_S = l(x) + R(x, u) needs l(x) (the env's lx)")
-            return l + critic(obs, action)  # Q_S(x, u) = l(x) + R(x, u)
-        return critic(obs, action)  # Q_S(x, u) = V_S(x) + A_S(x, u)
+        """Q_S(x, u) of ``critic`` (the online or the target network): :func:`safety_q`."""
+        return safety_q(critic, obs, action, l)
 
     def safety_objective(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         """What pi_S maximises: the part of Q_S(x, u) that depends on u, A_S(x, u) or R(x, u)."""

@@ -46,7 +46,7 @@ from torch.nn import functional as F
 from hjspar import vehicle
 from hjspar._atomic import atomic_write
 from hjspar.agents.sac import make_adam
-from hjspar.agents.spar import CRITIC_CLASSES, SafetyCritic, save_safety_critic
+from hjspar.agents.spar import CRITIC_CLASSES, SafetyCritic, safety_q, save_safety_critic
 from hjspar.nn.features import FeatureExtractor
 from hjspar.nn.networks import DuelingQNetwork, QNetwork, ResidualQNetwork, SquashedGaussianActor
 from hjspar.training.trainer import f1_scores
@@ -401,11 +401,6 @@ def _label_source(dataset: Any, value: Any, cfg: CriticPretrainConfig) -> dict[s
         return {"from": "dataset", "value_preset": dataset.metadata.get("value_preset")}
     params = value.params
     return {"from": "relabelled", "value_preset": params.preset, "lookup": params.lookup}
-
-
-def safety_q(critic: SafetyCritic, obs: torch.Tensor, action: torch.Tensor, l: torch.Tensor) -> torch.Tensor:
-    """Q_S(x, u): V_S(x) + A_S(x, u), or l(x) + R(x, u) for the residual critic (as SPAR reads it)."""
-    return l + critic(obs, action) if isinstance(critic, ResidualQNetwork) else critic(obs, action)
 
 
 def _fit_residual_critic(
