@@ -356,6 +356,10 @@ def test_the_train_cli_sets_the_hj_variants() -> None:
     )
     assert config.spar.hj_fallback and config.spar.hj_handover_steps == 9000
     assert config.spar.hj_threshold == 5.5 and config.spar.margin == 3.0
+    rescues = config_from_args(
+        build_parser().parse_args([*argv, "--hj-handover", "900", "--rescue-batch", "64"])
+    )
+    assert rescues.spar.rescue_batch == 64 and rescues.spar.hj_handover_steps == 900
     shield = config_from_args(build_parser().parse_args([*argv, "--hj-shield", "4.5"]))
     assert shield.spar.hj_shield and not shield.spar.hj_fallback and shield.spar.hj_threshold == 4.5
     with pytest.raises(ValueError, match="share one eps"):
@@ -568,3 +572,40 @@ def test_the_residual_preset_cli_flags_and_table1_key() -> None:
     assert residual.critic == "residual.pt" and residual.spar.safety_critic == "residual"
     assert residual.spar.margin == 5.0
     assert release.critic == "dueling.pt" and release.spar.safety_critic == "dueling"
+
+
+def test_pi_s_loss_averages_over_the_minibatch_and_the_rescue_states() -> None:
+    batch = _batch()
+    rescues = torch.randn(16, OBSERVATION_DIM)
+    joined = dict(batch, obs=torch.cat([batch.obs, rescues]))
+    for actor in ("squashed_gaussian", "deterministic"):
+        spar = SPAR(SPARConfig(safety_actor=actor, rescue_batch=16))
+        torch.manual_seed(3)
+        with_rescues = spar.safety_actor_loss(type(batch)(batch, rescue_obs=rescues))
+        torch.manual_seed(3)
+        expected = spar.safety_actor_loss(type(batch)(joined))
+        torch.testing.assert_close(with_rescues, expected)
+        torch.manual_seed(3)
+        assert not torch.allclose(spar.safety_actor_loss(batch), with_rescues)
+        torch.manual_seed(3)
+        plain = spar.safety_actor_loss(batch)  # the same draw as the seed's: no rescue yet
+        torch.manual_seed(3)
+        empty = type(batch)(batch, rescue_obs=torch.zeros(0, OBSERVATION_DIM))
+        torch.testing.assert_close(spar.safety_actor_loss(empty), plain)
+    with pytest.raises(ValueError, match="rescue_batch: expected >= 0"):
+        SPARConfig(rescue_batch=-1)
+
+
+def test_rescue_states_are_drawn_from_the_intervened_rows_only() -> None:
+    buffer = ReplayBuffer(50, OBSERVATION_DIM, 2, seed=1)
+    rng = np.random.default_rng(0)
+    for i in range(40):
+        obs = np.full(OBSERVATION_DIM, float(i))
+        buffer.add(obs, rng.uniform(-1, 1, 2), 0.0, obs, False, 1.0, 1.0, intervened=i % 7 == 3)
+    batch = buffer.sample(8, rescue_states=100)
+    assert batch.obs.shape == (8, OBSERVATION_DIM) and batch.rescue_obs.shape == (100, OBSERVATION_DIM)
+    assert set(batch.rescue_obs[:, 0].tolist()) == {3.0, 10.0, 17.0, 24.0, 31.0, 38.0}
+    assert "rescue_obs" not in buffer.sample(8)
+    none = ReplayBuffer(10, OBSERVATION_DIM, 2)
+    none.add(np.zeros(OBSERVATION_DIM), np.zeros(2), 0.0, np.zeros(OBSERVATION_DIM), False, 1.0, 1.0)
+    assert none.sample(4, rescue_states=5).rescue_obs.shape == (0, OBSERVATION_DIM)

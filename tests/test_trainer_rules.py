@@ -237,3 +237,40 @@ def test_the_hj_fallback_applies_the_shields_control_where_the_learned_value_let
     assert trainer.buffer.intervened[: len(trainer.buffer)].sum() >= sum(fallbacks)
     with pytest.raises(ValueError, match="need the track's HJ value file"):
         preset("spar_hj_fallback", track="oval", warm_start=False)
+
+
+def test_pi_s_of_the_rescue_variant_also_learns_on_states_the_hj_shield_rescued(
+    tmp_path: Path, oval_value_file: Path
+) -> None:
+    """``spar_hj_rescues``: every update's batch carries ``rescue_batch`` observations drawn from
+    the stored intervened rows only; other presets carry none."""
+    fields = dict(random_steps=0, warmup_steps=STEPS // 2, warm_start=False, sac={"batch_size": 32})
+    spar = {"hj_handover_steps": STEPS, "hj_margin": 4.0, "rescue_batch": 16}
+    trainer = _trainer(tmp_path, "rescues", "spar_hj_rescues", oval_value_file, spar=spar, **fields)
+    assert preset("spar_hj_rescues", critic="c.pt", value="v.hjv").spar.rescue_batch == 256
+    batches: list[tuple[torch.Tensor, np.ndarray]] = []
+    update = trainer.learner.update
+
+    def recording(batch: Any, step: int) -> Any:
+        buffer = trainer.buffer
+        rescued = buffer.obs[: len(buffer)][buffer.intervened[: len(buffer)] > 0.5]
+        batches.append((batch.rescue_obs.clone(), rescued.copy()))
+        return update(batch, step)
+
+    trainer.learner.update = recording  # type: ignore[method-assign]
+    trainer.run()
+    trainer.close()
+    assert len(batches) == STEPS // 2
+    with_rescues = [(obs, rescued) for obs, rescued in batches if len(rescued)]
+    assert len(with_rescues) > 10  # the HJ shield rescued the untrained SAC's driving
+    for obs, rescued in with_rescues:
+        assert obs.shape == (16, rescued.shape[1])
+        assert all((rescued == row).all(axis=1).any() for row in obs.numpy())
+
+    plain = _trainer(tmp_path, "plain", "spar_cold", random_steps=0, warmup_steps=STEPS - 2)
+    seen: list[Any] = []
+    plain_update = plain.learner.update
+    plain.learner.update = lambda batch, step: (seen.append(batch), plain_update(batch, step))[1]  # type: ignore[method-assign]
+    plain.run()
+    plain.close()
+    assert seen and all("rescue_obs" not in batch for batch in seen)

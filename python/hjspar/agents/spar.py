@@ -52,6 +52,10 @@ shield does):
   (V_HJ < ``hj_margin``, its safe control); its interventions are stored and train Q_S and pi_S,
   so that pi_S has learned from rescues on the real car before it acts. From then on SPAR's own
   test and pi_S decide.
+- ``rescue_batch`` (with the handover, the ``spar_hj_rescues`` preset): pi_S trained on the
+  rescues before it acts. pi_S's loss also averages over states drawn from the transitions a
+  safety action was applied in (until the handover, the HJ shield's rescues), so that it learns
+  the states it will act in instead of the uniform minibatch's, where few need a rescue.
 - ``hj_shield``: SPAR inside the static shield: wherever V_HJ < ``hj_margin`` the HJ safe control,
   whatever SPAR's test says; elsewhere SPAR's test and pi_S. The fallback leaves pi_S's own
   rescues to pi_S, and a pi_S still learning rescues badly: the shield keeps the static value's
@@ -168,6 +172,9 @@ class SPARConfig:
         hj_shield: hjspar's variant (module docstring): the HJ safe control wherever V_HJ of the
             true state is below ``hj_margin``, before SPAR's own test.
         hj_margin: eps of the variants' test on V_HJ, in metres; None: ``margin``.
+        rescue_batch: hjspar's variant (module docstring): pi_S's loss also averages over this
+            many states where a safety action was applied, drawn from the replay's intervened
+            rows (the trainer's ``ReplayBuffer.sample(rescue_states=...)``); 0: the minibatch only.
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -190,6 +197,7 @@ class SPARConfig:
     hj_handover_steps: int = 0
     hj_shield: bool = False
     hj_margin: float | None = None
+    rescue_batch: int = 0
 
     @property
     def uses_hj_value(self) -> bool:
@@ -216,6 +224,8 @@ class SPARConfig:
             raise ValueError(f"margin: expected a finite safety value in metres, got {self.margin}")
         if self.hj_handover_steps < 0:
             raise ValueError(f"hj_handover_steps: expected >= 0, got {self.hj_handover_steps}")
+        if self.rescue_batch < 0:
+            raise ValueError(f"rescue_batch: expected >= 0 states, got {self.rescue_batch}")
         if self.hj_margin is not None and not np.isfinite(self.hj_margin):
             raise ValueError(
                 f"hj_margin: expected a finite safety value in metres or None, got {self.hj_margin}"
@@ -501,12 +511,16 @@ class SPAR:
     def safety_actor_loss(self, batch: Batch) -> torch.Tensor:
         """alpha_S log pi_S(u | x) - A_S(x, u), u ~ pi_S(x), averaged (-A_S(x, pi_S(x)) when
         deterministic; R in place of A_S for the residual critic). V_S(x) and l(x) do not depend
-        on u, so this maximises Q_S too."""
+        on u, so this maximises Q_S too. The average runs over the minibatch's states and the
+        batch's ``rescue_obs`` (``rescue_batch``), where there are any."""
+        obs = batch.obs
+        if "rescue_obs" in batch:
+            obs = torch.cat([obs, batch.rescue_obs])
         if self.config.safety_actor == "deterministic":
-            return -self.safety_objective(batch.obs, self.safety_actor(batch.obs)).mean()
-        action, log_prob = self.safety_actor(batch.obs)
+            return -self.safety_objective(obs, self.safety_actor(obs)).mean()
+        action, log_prob = self.safety_actor(obs)
         assert log_prob is not None
-        objective = self.safety_objective(batch.obs, action)
+        objective = self.safety_objective(obs, action)
         return (self.config.safety_alpha * log_prob - objective).mean()
 
     def update(self, batch: Batch, step: int) -> dict[str, float]:

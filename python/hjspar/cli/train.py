@@ -77,6 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
         "decides until STEPS",
     )
     p.add_argument(
+        "--rescue-batch",
+        type=int,
+        metavar="N",
+        help="SPAR variant: pi_S's loss also averages over N states where a safety action was applied",
+    )
+    p.add_argument(
         "--gamma-schedule",
         choices=("paper", "run_length", "fixed"),
         help="SPAR: the safety discount's 250k-step schedule (default), compressed into --steps, or fixed",
@@ -158,6 +164,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         config.spar = dataclasses.replace(config.spar, hj_shield=True, hj_margin=args.hj_shield)
     if args.hj_handover is not None:
         config.spar = dataclasses.replace(config.spar, hj_handover_steps=args.hj_handover)
+    if args.rescue_batch is not None:
+        config.spar = dataclasses.replace(config.spar, rescue_batch=args.rescue_batch)
     return config
 
 

@@ -67,6 +67,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_hj_fallback": ("SPAR, HJ fallback", "spar_hj_fallback"),
     "spar_hj_shield": ("SPAR inside the HJ shield", "spar_hj_shield"),
     "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
+    "spar_hj_rescues": ("SPAR, pi_S trained on the HJ rescues until step 25k", "spar_hj_rescues"),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
 }

@@ -16,6 +16,7 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_deterministic``: SPAR with Algorithm 1's deterministic pi_S and its target actor.
 - ``spar_hj_fallback``, ``spar_hj_shield``, ``spar_hj_handover``: hjspar's variants consulting
   the static HJ value (``hjspar.agents.spar``).
+- ``spar_hj_rescues``: the handover with pi_S trained on the HJ shield's rescues before it acts.
 - ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
@@ -222,6 +223,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_handover_steps=25_000),
+    },
+    "spar_hj_rescues": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256),
     },
     "spar_residual": {
         "agent": "spar",

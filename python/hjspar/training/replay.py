@@ -95,7 +95,10 @@ class ReplayBuffer:
         """Overwrites a stored reward (SPAR's penalty on the step before an intervention)."""
         self.reward[row] = reward
 
-    def sample(self, batch_size: int, device: torch.device | str = "cpu") -> Batch:
+    def sample(self, batch_size: int, device: torch.device | str = "cpu", rescue_states: int = 0) -> Batch:
+        """``batch_size`` rows drawn uniformly; with ``rescue_states`` > 0 also ``rescue_obs``, the
+        observations of that many rows drawn uniformly among those the safety controller acted on
+        (none while there are none)."""
         if self.size == 0:
             raise ValueError("sample: the replay buffer is empty")
         idx = self.rng.integers(0, self.size, size=batch_size)
@@ -103,7 +106,15 @@ class ReplayBuffer:
         fields = {name: rows[:, column] for name, column in self._columns.items()}
         for name in ("obs", "action", "next_obs"):  # network inputs: else copied at every use
             fields[name] = fields[name].contiguous()
+        if rescue_states > 0:
+            fields["rescue_obs"] = torch.as_tensor(self._rescue_obs(rescue_states), device=device)
         return Batch(fields)
+
+    def _rescue_obs(self, count: int) -> np.ndarray:
+        rescued = np.flatnonzero(self.intervened[: self.size] > 0.5)
+        if rescued.size == 0:
+            return np.zeros((0, self.obs_dim), np.float32)
+        return self.obs[rescued[self.rng.integers(0, rescued.size, size=count)]]
 
     # --- persistence ---------------------------------------------------------------------------
 

@@ -323,6 +323,12 @@ class Trainer:
         action = self.learner.act_features(obs)
         return self.learner.decide(obs, action, self.step, state=ep.state, l=ep.l)
 
+    def _sample(self) -> Batch:
+        """A minibatch, with the rescue states of SPAR's ``rescue_batch`` variant."""
+        cfg = self.config
+        rescues = cfg.spar.rescue_batch if cfg.agent == "spar" else 0
+        return self.buffer.sample(cfg.sac.batch_size, self.device, rescue_states=rescues)
+
     def _update(self, batch: Batch) -> None:
         self.last_losses = self.learner.update(batch, self.step + 1)
 
@@ -336,7 +342,7 @@ class Trainer:
         result: StepResult
         if learns and cfg.overlap_env_step:
             # the env worker steps the simulator and encodes the frame on the other core meanwhile
-            batch = self.buffer.sample(cfg.sac.batch_size, self.device)
+            batch = self._sample()
             self.env.step_async(env_action)
             self._update(batch)
             result = self.env.step_wait()
@@ -358,7 +364,7 @@ class Trainer:
         ep.hj_control_steps += int(decision.hj_control)
         ep.previous_intervened = intervened
         if learns and not cfg.overlap_env_step:
-            self._update(self.buffer.sample(cfg.sac.batch_size, self.device))  # this transition too
+            self._update(self._sample())  # this transition too
         self.step += 1
         if terminated or truncated:
             self._end_episode(info)
