@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import torch
 
@@ -79,3 +81,31 @@ def test_the_residual_warm_start_fits_r_onto_v_hj_minus_l() -> None:
             r = critic(obs, u)
             assert torch.mean((l + r - values) ** 2) < 0.05 * torch.mean((r - values) ** 2)
             assert torch.mean((l + r - values) ** 2) < 0.1
+
+
+def test_the_report_prints_the_papers_unknown_share_of_positives_as_na(tmp_path: Path) -> None:
+    from hjspar.pretrain.critic import PAPER_TABLE3, write_report
+
+    row = {"f1": 0.5, "precision": 0.5, "recall": 0.5, "positives": 0.25}
+    gap = {"records": 3, "mean": 0.1, "p05": 0.0, "negative": 0.0}
+    report = {
+        "records": {"train": 9, "held_out": 3},
+        "held_out_mae": 0.1,
+        "advantage_target": "hj",
+        "table3_hj": {"3": row},
+        "action_gap": {
+            "margin": 3.0,
+            "initialisation": gap,
+            "warm_start": gap,
+            "executed_action_regression": gap,
+        },
+        "paper_table3": {
+            f"{t:g}": dict(zip(("f1", "precision", "recall"), v, strict=True))
+            for t, v in PAPER_TABLE3.items()
+        },
+    }
+    write_report(report, tmp_path / "critic.pt")
+    lines = (tmp_path / "critic.md").read_text().splitlines()
+    paper = lines.index("| paper (Table 3) | F1 | precision | recall | positives |")
+    assert lines[paper + 2] == "| V_S <= 3 | 0.65 | 0.74 | 0.59 | n/a |"
+    assert "| V_S <= 3 | 0.50 | 0.50 | 0.50 | 25.0% |" in lines

@@ -502,9 +502,14 @@ def _markdown_table(table: dict[str, dict[str, float]], title: str) -> list[str]
     for t, row in table.items():
         lines.append(
             f"| V_S <= {t} | {row['f1']:.2f} | {row['precision']:.2f} | {row['recall']:.2f} | "
-            f"{100 * row['positives']:.1f}% |"
+            f"{_percent(row.get('positives'))} |"
         )
     return lines
+
+
+def _percent(share: float | None) -> str:
+    """A share as a percentage; n/a where none is known (the paper reports no share of positives)."""
+    return "n/a" if share is None else f"{100 * share:.1f}%"
 
 
 def write_report(report: dict[str, Any], output: Path) -> None:
@@ -535,8 +540,7 @@ def write_report(report: dict[str, Any], output: Path) -> None:
             f"{100 * row['negative']:.1f}% |"
         )
     lines.append("")
-    paper = {t: {**row, "positives": float("nan")} for t, row in report["paper_table3"].items()}
-    lines += _markdown_table(paper, "paper (Table 3)") + [""]
+    lines += _markdown_table(report["paper_table3"], "paper (Table 3)") + [""]
     if "simulator" in report:
         sim = report["simulator"]
         lines += [
