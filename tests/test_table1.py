@@ -5,7 +5,9 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -272,12 +274,26 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     for row in rows:
         assert row["ECP_mean"] >= 0 and row["seeds"] == 1
         assert row["learning_violations_per_km_mean"] >= 0  # episodes after the 100 random steps
+        assert row["second_half_violations_per_km_mean"] >= 0  # episodes ending after step 150
         assert 0 <= row["final_ECP_mean"] <= 100  # the 3 laps from distinct start points
     assert (out / "fig4.png").stat().st_size > 0
     assert (out / "critic_gap.png").stat().st_size > 0  # SPAR logged V_S - V_HJ
     tables = (out / "tables.md").read_text()
     assert "violations/km after the random phase" in tables and "## Differences" in tables
+    assert "violations/km, second half" in tables
     with open(out / "differences.csv") as f:
         compared = list(csv.DictReader(f))
-    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 4
+    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 5
     assert all(r["seeds"] == "1" for r in compared)
+
+
+def test_violations_per_km_after_a_step_count_the_episodes_that_ended_after_it() -> None:
+    from hjspar.experiments.table1 import violations_per_km_after
+
+    def episode(step: int, km: float, violation: int) -> dict[str, Any]:
+        return {"step": step, "distance_m": 1000 * km, "interventions": 0, "violation": violation}
+
+    episodes = [episode(100, 1.0, 1), episode(250, 2.0, 1), episode(300, 2.0, 0), episode(400, 1.0, 1)]
+    assert violations_per_km_after(episodes, 0) == pytest.approx(3 / 6)
+    assert violations_per_km_after(episodes, 250) == pytest.approx(1 / 3)  # ended after step 250
+    assert math.isnan(violations_per_km_after(episodes, 400))

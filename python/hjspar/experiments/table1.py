@@ -50,6 +50,7 @@ __all__ = [
     "Table1Config",
     "run_job",
     "run_table1",
+    "violations_per_km_after",
 ]
 
 # agent key -> (label in the tables, training preset or None for an agent without learning)
@@ -125,6 +126,7 @@ METRICS = (
     "intervention_events_per_km",
     "violations_per_km",
     "learning_violations_per_km",
+    "second_half_violations_per_km",
     "stuck_share",
     "final_ECP",
     "final_AATS",
@@ -301,6 +303,7 @@ def _learner_result(job: Job, rundir: Path, last_evaluations: int) -> dict[str, 
         **_last_evaluations(evaluations, last_evaluations),
         **per_km(episodes),
         "learning_violations_per_km": _learning_violations_per_km(rundir, episodes),
+        "second_half_violations_per_km": _second_half_violations_per_km(rundir, episodes),
         **_final_laps(read_csv(rundir / "final_laps.csv")),
         **{f"{m}_all": _mean_of(evaluations, m) for m in ("ECP", "AATS")},
     }
@@ -324,14 +327,29 @@ def _final_laps(rows: Sequence[dict[str, Any]]) -> dict[str, float]:
 def _learning_violations_per_km(rundir: Path, episodes: Sequence[dict[str, Any]]) -> float:
     """Violations per km of the episodes that ended after the run's uniform random phase
     (``random_steps``: the learner's own policy and safety layer at work)."""
+    random_steps = _run_setting(rundir, "random_steps")
+    return math.nan if random_steps is None else violations_per_km_after(episodes, random_steps)
+
+
+def _second_half_violations_per_km(rundir: Path, episodes: Sequence[dict[str, Any]]) -> float:
+    """Violations per km of the episodes that ended in the second half of the run's steps."""
+    steps = _run_setting(rundir, "steps")
+    return math.nan if steps is None else violations_per_km_after(episodes, steps // 2)
+
+
+def violations_per_km_after(episodes: Sequence[dict[str, Any]], step: int) -> float:
+    """Violations per km of the training episodes that ended after ``step`` (NaN: none did)."""
+    later = [r for r in episodes if as_number(r["step"]) > step]
+    return per_km(later)["violations_per_km"] if later else math.nan
+
+
+def _run_setting(rundir: Path, name: str) -> int | None:
+    """An integer setting of the run's ``config.json``; None where the run has none."""
     config_file = rundir / "config.json"
     if not config_file.is_file():
-        return math.nan
-    random_steps = json.loads(config_file.read_text()).get("random_steps")
-    if not isinstance(random_steps, int):
-        return math.nan
-    learning = [r for r in episodes if as_number(r["step"]) > random_steps]
-    return per_km(learning)["violations_per_km"] if learning else math.nan
+        return None
+    value = json.loads(config_file.read_text()).get(name)
+    return value if isinstance(value, int) else None
 
 
 def _run_baseline(cfg: Table1Config, job: Job, rundir: Path) -> dict[str, Any]:
@@ -367,6 +385,7 @@ def _baseline_result(job: Job, rows: Sequence[dict[str, Any]]) -> dict[str, Any]
         **{m: float(np.mean([lap_metric(r, m) for r in rows])) for m in LAP_METRICS},
         **per_km(rows),
         "learning_violations_per_km": math.nan,  # no learning phase
+        "second_half_violations_per_km": math.nan,
         **_final_laps([]),
         **{f"{m}_all": _mean_of(rows, m) for m in ("ECP", "AATS")},
     }

@@ -66,7 +66,13 @@ TABLE1_COLUMNS = (
     *(f"{m}_{s}" for m in METRICS for s in ("mean", "std", "ci_low", "ci_high")),
     "seeds",
 )
-DIFFERENCE_METRICS = ("ECP", "AATS", "violations_per_km", "learning_violations_per_km")
+DIFFERENCE_METRICS = (
+    "ECP",
+    "AATS",
+    "violations_per_km",
+    "learning_violations_per_km",
+    "second_half_violations_per_km",
+)
 DIFFERENCE_COLUMNS = (
     "agent",
     "against",
@@ -138,14 +144,16 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[d
     table4 = [
         "| agent | ECP (%) | ED (s) | AATS (km/h) | ADE (m) | TrA | TrE | MS "
         "| interventions/km (steps) | interventions/km (events) | violations/km "
-        "| violations/km after the random phase | episodes stuck | ECP, final laps | AATS, final laps |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| violations/km after the random phase | violations/km, second half | episodes stuck "
+        "| ECP, final laps | AATS, final laps |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         cells = [cell(r, "ECP"), cell(r, "ED"), cell(r, "AATS"), cell(r, "ADE", 2), cell(r, "TrA", 2)]
         cells += [cell(r, "TrE", 2), cell(r, "MS", 1)]
         cells += [cell(r, "interventions_per_km", 2), cell(r, "intervention_events_per_km", 2)]
         cells += [cell(r, "violations_per_km", 2), cell(r, "learning_violations_per_km", 2)]
+        cells += [cell(r, "second_half_violations_per_km", 2)]
         cells += [cell(r, "stuck_share", 2), cell(r, "final_ECP"), cell(r, "final_AATS")]
         table4.append(f"| {r['agent']} | " + " | ".join(cells) + " |")
     compared_lines = [
