@@ -23,6 +23,16 @@ int64_t solver_scratch_bytes(const Grid& grid, int element_size, int threads) {
     const int64_t plane = grid.shape()[grid.ndim() - 2] * n_last;
     plane_elements = (8 + grid.ndim()) * (plane + 8) + threads * (2 * (grid.ndim() - 2) + 2) * plane;
   }
+  // The high-order plane sweep (high_order_plane_sweep.hpp) keeps per thread, for a piece of at
+  // most about a plane: 2 ndim derivative arrays with slack, 2 W + 1 ghost planes, ghost rows and
+  // the carry rings of the outer axes (one piece per piece between neighbours along each, plus one).
+  if (grid.ndim() >= 3) {
+    const int64_t plane = grid.shape()[grid.ndim() - 2] * n_last + 8;
+    const int64_t slack = 2 * (n_pad + 8);
+    int64_t carry_planes = 0;
+    for (int k = 0; k + 2 < grid.ndim(); ++k) carry_planes += grid.strides()[k] / (plane - 8) + 1;
+    plane_elements += threads * (2 * grid.ndim() * (plane + slack) + 9 * plane + carry_planes * plane);
+  }
   return (4 * (grid.size() + 16) + 6 * pad + plane_elements) * element_size + threads * line_elements * element_size;
 }
 

@@ -477,6 +477,25 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const PlaneTabl
   return max_change;
 }
 
+// The high-order sweep by plane pieces (high_order_plane_sweep.hpp), defined and instantiated in
+// a file of its own per model (solver_<model>_planes.cpp): compiled in the model's file, its code
+// changed how GCC inlined, and so rounded, the line sweeps there (float64 values moved in their
+// last bits), and those must stay the ones they were.
+// A model type of an unnamed namespace (solver_kinematic_car_disturbed.cpp's DisturbedCar) cannot
+// be instantiated in another file: it names the public model it stands for as PlaneSweepModel.
+template <class Dyn, class = void>
+struct PlaneSweepModel {
+  using type = Dyn;
+};
+template <class Dyn>
+struct PlaneSweepModel<Dyn, std::void_t<typename Dyn::PlaneSweepModel>> {
+  using type = typename Dyn::PlaneSweepModel;
+};
+template <class Dyn, class T, class Scheme, AvoidMode Avoid>
+T high_order_plane_sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& axes,
+                         const PlaneTables<T, Dyn::kStateDim>& tab, const T* in, const T* u0, const T* l, T a, T b,
+                         T dt, bool final_stage, T* out);
+
 // A value buffer of `size` nodes with zeroed padding before and after them.
 template <class T>
 struct PaddedValues {
@@ -510,6 +529,8 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
 
   // The first-order scheme with global Lax-Friedrichs, for models with kPlaneState: by planes.
   constexpr bool kByPlanes = std::is_same_v<Scheme, FirstOrderScheme> && kTabulatedAlpha<Dyn, Diss>;
+  // The schemes that carry interfaces (ENO2, WENO3, WENO5) likewise: by pieces of planes.
+  constexpr bool kHighOrderByPlanes = Scheme::kCarryInterfaces && kTabulatedAlpha<Dyn, Diss>;
   std::optional<PlaneTables<T, D>> planes;
   if constexpr (kTabulatedAlpha<Dyn, Diss>) planes.emplace(dyn, g, tab);
   // Every array a sweep reads carries kLanes nodes of tail padding (see kLanes); the plane sweep
@@ -518,7 +539,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
   PaddedValues<T> u(size, kByPlanes ? pad : 0, pad), stage_a(u), stage_b(u);
   // l is read beyond its end only by the line sweep's obstacle term (min_with_l).
   std::vector<T> l_padded;
-  if (!kByPlanes && Avoid == AvoidMode::kMinWithL) {
+  if (!kByPlanes && !kHighOrderByPlanes && Avoid == AvoidMode::kMinWithL) {
     l_padded.assign(size + kLanes, T(0));
     std::copy(l, l + size, l_padded.begin());
     l = l_padded.data();
@@ -549,6 +570,9 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
         if constexpr (kByPlanes)
           change = first_order_plane_sweep<Dyn, T, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b, T(dt),
                                                           last, stage_out);
+        else if constexpr (kHighOrderByPlanes)
+          change = high_order_plane_sweep<typename PlaneSweepModel<Dyn>::type, T, Scheme, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b,
+                                                                 T(dt), last, stage_out);
         else
           change = sweep<Dyn, T, Scheme, Diss, Avoid>(dyn, g, tab, planes ? &*planes : nullptr, stage_in, u.data(),
                                                       l, a, b, T(dt), last, stage_out);
