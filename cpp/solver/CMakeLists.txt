@@ -12,7 +12,6 @@ add_library(hjspar_solver STATIC
   src/solver_dubins_car_planes.cpp
   src/solver_kinematic_car.cpp
   src/solver_kinematic_car_planes.cpp
-  src/solver_kinematic_car_disturbed.cpp
-  src/solver_kinematic_car_disturbed_planes.cpp)
+  src/solver_kinematic_car_disturbed.cpp)
 target_include_directories(hjspar_solver PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(hjspar_solver PUBLIC hjspar_options)

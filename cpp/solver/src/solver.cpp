@@ -31,7 +31,7 @@ int64_t solver_scratch_bytes(const Grid& grid, int element_size, int threads) {
     const int64_t slack = 2 * (n_pad + 8);
     int64_t carry_planes = 0;
     for (int k = 0; k + 2 < grid.ndim(); ++k) carry_planes += grid.strides()[k] / (plane - 8) + 1;
-    plane_elements += threads * (2 * grid.ndim() * (plane + slack) + 9 * plane + carry_planes * plane);
+    plane_elements += threads * (2 * grid.ndim() * (plane + slack) + 10 * plane + carry_planes * plane);
   }
   return (4 * (grid.size() + 16) + 6 * pad + plane_elements) * element_size + threads * line_elements * element_size;
 }

@@ -477,20 +477,17 @@ T sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& tab, const PlaneTabl
   return max_change;
 }
 
+// Models sweep the higher-order schemes by planes unless they declare kHighOrderByPlanes false.
+template <class Dyn, class = void>
+struct HighOrderByPlanes : std::true_type {};
+template <class Dyn>
+struct HighOrderByPlanes<Dyn, std::void_t<decltype(Dyn::kHighOrderByPlanes)>>
+    : std::bool_constant<Dyn::kHighOrderByPlanes> {};
+
 // The high-order sweep by plane pieces (high_order_plane_sweep.hpp), defined and instantiated in
 // a file of its own per model (solver_<model>_planes.cpp): compiled in the model's file, its code
 // changed how GCC inlined, and so rounded, the line sweeps there (float64 values moved in their
 // last bits), and those must stay the ones they were.
-// A model type of an unnamed namespace (solver_kinematic_car_disturbed.cpp's DisturbedCar) cannot
-// be instantiated in another file: it names the public model it stands for as PlaneSweepModel.
-template <class Dyn, class = void>
-struct PlaneSweepModel {
-  using type = Dyn;
-};
-template <class Dyn>
-struct PlaneSweepModel<Dyn, std::void_t<typename Dyn::PlaneSweepModel>> {
-  using type = typename Dyn::PlaneSweepModel;
-};
 template <class Dyn, class T, class Scheme, AvoidMode Avoid>
 T high_order_plane_sweep(const Dyn& dyn, const Grid& g, const AxisTables<T>& axes,
                          const PlaneTables<T, Dyn::kStateDim>& tab, const T* in, const T* u0, const T* l, T a, T b,
@@ -529,8 +526,9 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
 
   // The first-order scheme with global Lax-Friedrichs, for models with kPlaneState: by planes.
   constexpr bool kByPlanes = std::is_same_v<Scheme, FirstOrderScheme> && kTabulatedAlpha<Dyn, Diss>;
-  // The schemes that carry interfaces (ENO2, WENO3, WENO5) likewise: by pieces of planes.
-  constexpr bool kHighOrderByPlanes = Scheme::kCarryInterfaces && kTabulatedAlpha<Dyn, Diss>;
+  // The schemes that carry interfaces (ENO2, WENO3, WENO5) likewise, by pieces of planes.
+  constexpr bool kHighOrderByPlanes =
+      Scheme::kCarryInterfaces && kTabulatedAlpha<Dyn, Diss> && HighOrderByPlanes<Dyn>::value;
   std::optional<PlaneTables<T, D>> planes;
   if constexpr (kTabulatedAlpha<Dyn, Diss>) planes.emplace(dyn, g, tab);
   // Every array a sweep reads carries kLanes nodes of tail padding (see kLanes); the plane sweep
@@ -571,7 +569,7 @@ SolveReport run(const Dyn& dyn, const Grid& g, const T* l, const std::vector<dou
           change = first_order_plane_sweep<Dyn, T, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b, T(dt),
                                                           last, stage_out);
         else if constexpr (kHighOrderByPlanes)
-          change = high_order_plane_sweep<typename PlaneSweepModel<Dyn>::type, T, Scheme, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b,
+          change = high_order_plane_sweep<Dyn, T, Scheme, Avoid>(dyn, g, tab, *planes, stage_in, u.data(), l, a, b,
                                                                  T(dt), last, stage_out);
         else
           change = sweep<Dyn, T, Scheme, Diss, Avoid>(dyn, g, tab, planes ? &*planes : nullptr, stage_in, u.data(),

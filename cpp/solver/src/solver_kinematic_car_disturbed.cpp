@@ -7,7 +7,6 @@ namespace {
 // The disturbed car under its own name, so that solve<> takes the generic path (no nominal
 // dispatch) for it.
 struct DisturbedCar : KinematicCar {
-  using PlaneSweepModel = KinematicCar;  // instantiated in solver_kinematic_car_disturbed_planes.cpp
   explicit DisturbedCar(const KinematicCar& car) : KinematicCar(car) {}
 };
 }  // namespace

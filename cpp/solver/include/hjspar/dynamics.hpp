@@ -19,6 +19,8 @@
 //   static constexpr int kFirstStateAxis (optional): hamiltonian and max_abs_partials read the
 //        state only on axes >= it. Where those are the grid's last two axes, the solver computes
 //        the global Lax-Friedrichs coefficients once per solve and sweeps first order by planes.
+//   static constexpr bool kHighOrderByPlanes (optional, default true): with kFirstStateAxis as
+//        above, the higher-order schemes sweep by planes too.
 // S is a state accessor (x(i), cos(i), sin(i), value_type); see state.hpp. Costates p and the
 // alpha output are indexable (p[i]): plain pointers for point queries, strided views into the
 // solver's scratch in grid sweeps (so the sweep's inner loop stays vectorisable). To add a model: write such a
@@ -181,6 +183,9 @@ struct BasicKinematicCar : detail::DisturbanceSlopes<kDisturbed> {
   static constexpr int kDisturbanceDim = 3;
   static constexpr const char* kName = "KinematicCar";
   static constexpr int kFirstStateAxis = 2;  // H reads (v, psi) only
+  // The disturbance bounds branch on v, which varies across a (v, psi) plane: the plane sweep's
+  // update loop would stay scalar, where the line sweep's (one v per line) vectorises.
+  static constexpr bool kHighOrderByPlanes = !kDisturbed;
   double wheelbase = 3.0;
   double accel_min = -16.0, accel_max = 6.0;
   double steer_min = -0.35, steer_max = 0.35;
