@@ -154,7 +154,8 @@ T update_piece(const Dyn& dyn, const PlaneTables<T, D>& tab, const PlaneNodeStat
   const T* dm[D];
   const T* dp[D];
   for (int k = 0; k < D; ++k) alpha[k] = tab.alpha.data() + k * tab.stride + begin, dm[k] = minus[k], dp[k] = plus[k];
-  const PlaneNodeState<T, D> plane_state = state;  // copied from memory per node, the loop stays scalar
+  // A local copy: copied through the reference at every node, the state kept the loop scalar.
+  const PlaneNodeState<T, D> plane_state = state;
   // ivdep rather than omp simd, as in first_order_nodes: under omp simd the loop stays scalar.
 #pragma GCC ivdep
   for (int64_t j = 0; j < n; ++j) {
