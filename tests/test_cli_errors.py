@@ -110,6 +110,11 @@ CASES: list[tuple[str, str, str]] = [
         "array.npy: not a complete",
     ),
     ("train", "--agent sac -o {file}", "a_file: is a file"),
+    (
+        "train",
+        "--agent spar --track oval --no-warm-start --rescue-batch -1 -o {out}",
+        "rescue_batch: expected >= 0",
+    ),
     ("train", "--agent safesac --track oval --value {npy} -o {out}", "array.npy: not a complete"),
     ("train", "--agent sac --track oval --vae {csv} -o {out}", "track.csv: not a readable VAE file"),
     ("train", "--agent sac --track oval --device cuda:99 -o {out}", "device 'cuda:99'"),
