@@ -9,15 +9,20 @@ window (they are not per-step work). Each agent runs in two modes, serial
 overlapped (the default: the env step and the encode run in the env worker process during the
 update), alternated ``--repeats`` times so that a slow spell of a shared machine hits both; the
 median is reported with every run. A breakdown times the pieces alone (CPU time).
-The VAE is randomly initialised: its cost does not depend on its weights. SPAR runs cold
-(``spar_cold``): the warm start changes weights, not cost.
+The VAE is randomly initialised: its cost does not depend on its weights. Every SPAR preset
+runs cold (``warm_start=False``): the warm start changes weights, not cost. ``--spar KEY=VALUE``
+sets SPARConfig fields of every SPAR preset benchmarked (e.g. ``safety_actor=deterministic
+safety_critic=residual``, the network kinds of the single-head SPAR before issue 14), so that the
+cost of a network choice is measured apart from the code around it.
 
 Usage: python bench/train_bench.py [--steps 2000] [--warmup 500] [--repeats 3] [--threads 1]
+       [--agents sac spar_cold] [--spar KEY=VALUE ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import tempfile
 import time
@@ -27,7 +32,9 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
+from hjspar.agents.spar import SPARConfig
 from hjspar.training import TrainConfig, Trainer, preset
+from hjspar.training.config import PRESETS
 from hjspar.training.trainer import make_env
 
 TARGET_STEPS_PER_S = 150.0
@@ -43,8 +50,26 @@ def timed(fn, repeats: int) -> float:
     return (time.process_time() - start) / repeats * 1e3
 
 
+def spar_overrides(settings: list[str]) -> dict[str, object]:
+    """``KEY=VALUE`` strings -> SPARConfig fields, each VALUE parsed as JSON where it parses (numbers,
+    true/false) and kept as a string otherwise."""
+    known = {f.name for f in dataclasses.fields(SPARConfig)}
+    overrides: dict[str, object] = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        if not sep or key not in known:
+            raise SystemExit(f"train_bench: --spar {item!r}: expected KEY=VALUE, KEY one of {sorted(known)}")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return overrides
+
+
 def bench_config(name: str, args: argparse.Namespace, steps: int, warmup: int, overlap: bool) -> TrainConfig:
-    """The agent's preset with evaluation, checkpoints and logs pushed out of the timed steps."""
+    """The agent's preset with evaluation, checkpoints and logs pushed out of the timed steps (SPAR
+    cold, with the ``--spar`` settings)."""
+    spar = dataclasses.replace(PRESETS[name].get("spar") or SPARConfig(), **spar_overrides(args.spar))
     return preset(
         name,
         track=args.track,
@@ -57,6 +82,8 @@ def bench_config(name: str, args: argparse.Namespace, steps: int, warmup: int, o
         device=args.device,
         torch_threads=args.threads,
         overlap_env_step=overlap,
+        warm_start=False,
+        spar=spar,
     )
 
 
@@ -109,12 +136,16 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     p.add_argument("--device", default="auto")
     p.add_argument("--agents", nargs="+", default=["sac", "spar_cold"])
+    p.add_argument(
+        "--spar", nargs="*", default=[], metavar="KEY=VALUE", help="SPARConfig fields of every SPAR preset"
+    )
     p.add_argument("--out", type=Path, help="also write the figures as JSON")
     args = p.parse_args()
     results: dict[str, dict[str, float]] = {}
     print(
         f"torch {torch.__version__}, device {args.device}, {args.threads} thread(s), target "
         f"{TARGET_STEPS_PER_S:.0f} steps/s, median of {args.repeats} runs of {args.steps} steps"
+        + (f"; SPAR settings {' '.join(args.spar)}" if args.spar else "")
     )
     for name in args.agents:
         pieces = breakdown(name, args)
