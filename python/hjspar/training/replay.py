@@ -64,6 +64,7 @@ class ReplayBuffer:
         self.position = 0  # next row to write
         self.size = 0
         self.rng = np.random.default_rng(seed)
+        self._rescued_rows: np.ndarray | None = None  # rows with ``intervened``, sorted; None: stale
 
     def __len__(self) -> int:
         return self.size
@@ -83,6 +84,8 @@ class ReplayBuffer:
     ) -> int:
         """Stores one transition; returns its row (for :meth:`set_reward`)."""
         i = self.position
+        if bool(intervened) != (i < self.size and self.intervened[i] > 0.5):
+            self._rescued_rows = None  # a rescue row added or overwritten
         self.obs[i], self.action[i], self.next_obs[i] = obs, action, next_obs
         self.reward[i], self.done[i] = reward, float(done)
         self.l[i], self.l_next[i] = l, l_next
@@ -111,7 +114,11 @@ class ReplayBuffer:
         return Batch(fields)
 
     def _rescue_obs(self, count: int) -> np.ndarray:
-        rescued = np.flatnonzero(self.intervened[: self.size] > 0.5)
+        # The rows are found again only after ``add`` changed them: a scan of the strided column
+        # costs about 3 ms at 250k rows, more than half a SPAR update, and few steps intervene.
+        if self._rescued_rows is None:
+            self._rescued_rows = np.flatnonzero(self.intervened[: self.size] > 0.5)
+        rescued = self._rescued_rows
         if rescued.size == 0:
             return np.zeros((0, self.obs_dim), np.float32)
         return self.obs[rescued[self.rng.integers(0, rescued.size, size=count)]]
