@@ -163,6 +163,19 @@ def test_the_spar_margin_reaches_every_spar_variant_only(oval_value_file: Path) 
     assert default.spar.margin == 3.0
 
 
+def test_safesac_storing_its_shields_transitions_is_safesac_with_that_one_rule(
+    oval_value_file: Path,
+) -> None:
+    config = Table1Config(value=str(oval_value_file), critic="critic.pt", track="oval", safesac_margin=4.5)
+    release, stored, own_margin = (
+        _train_config(config, Job(a, 0)) for a in ("safesac", "safesac_stored", "safesac_stored@3.5")
+    )
+    assert not release.store_interventions and stored.store_interventions
+    assert stored.agent == "safesac" and stored.margin == 4.5 and own_margin.margin == 3.5
+    differing = {k for k, v in release.to_dict().items() if stored.to_dict()[k] != v}
+    assert differing == {"store_interventions"}
+
+
 def test_the_hj_variants_test_v_hj_at_the_static_shields_margin(oval_value_file: Path) -> None:
     config = Table1Config(value=str(oval_value_file), critic="critic.pt", track="oval", safesac_margin=4.5)
     fallback, handover, shield, spar = (

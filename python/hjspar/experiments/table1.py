@@ -60,6 +60,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "classical": ("Classical (pure pursuit)", None),
     "sac": ("SAC", "sac"),
     "safesac": ("SafeSAC", "safesac"),
+    "safesac_stored": ("SafeSAC storing its shield's transitions", "safesac_stored"),
     "spar": ("SPAR", "spar"),
     "spar_cold": ("SPAR, no warm start", "spar_cold"),
     "spar_algorithm1": ("SPAR, Algorithm 1's action test", "spar_algorithm1"),
@@ -74,7 +75,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
 # agents whose safety test has a margin eps, which a key ``<agent>@<eps>`` sets for that agent alone
-MARGIN_AGENTS = ("saferandom", "safesac", *(k for k in AGENTS if k.startswith("spar")))
+MARGIN_AGENTS = ("saferandom", "safesac", "safesac_stored", *(k for k in AGENTS if k.startswith("spar")))
 DEFAULT_AGENTS = ("random", "saferandom", "classical", "sac", "safesac", "spar")
 
 
@@ -254,7 +255,7 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     }
     preset_name, margin = agent_preset(job.agent), agent_margin(job.agent)
     assert preset_name is not None
-    if preset_name == "safesac":
+    if _preset_agent(preset_name) == "safesac":
         fields["margin"] = cfg.safesac_margin if margin is None else margin
     if _residual_critic(preset_name):  # its own warm-start file: a dueling one does not fit it
         fields["critic"] = cfg.residual_critic
@@ -268,6 +269,12 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
             config, spar=dataclasses.replace(config.spar, hj_margin=cfg.safesac_margin)
         )
     return config
+
+
+def _preset_agent(preset_name: str) -> str:
+    from hjspar.training.config import PRESETS
+
+    return PRESETS[preset_name]["agent"]
 
 
 def _residual_critic(preset_name: str) -> bool:

@@ -7,6 +7,9 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``sac``: SAC on the frozen-VAE features, no safety layer.
 - ``safesac``: SAC inside the static HJ shield (eps 4.2), SafeSAC's penalty once per intervention;
   the shield's transitions are not stored (the release).
+- ``safesac_stored``: SafeSAC storing the shield's transitions in its replay buffer, as SPAR
+  stores its safety policy's (hjspar's ablation of the release's rule: it stops a SafeSAC seed
+  from collapsing into the shield driving every step, ``results/table1_robust/``).
 - ``spar``: Algorithm 1 as released, with the warm-started safety critic (eps 3.0), SPAR's
   penalty once per intervention, the safety policy's transitions stored, 5,000 random steps.
 - ``spar_cold``: SPAR without the warm start (the paper's Sec. 5.1 ablation).
@@ -192,6 +195,12 @@ class TrainConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "sac": {"agent": "sac", "penalty": None},
     "safesac": {"agent": "safesac", "margin": 4.2, "penalty": SAFESAC_PENALTY},
+    "safesac_stored": {
+        "agent": "safesac",
+        "margin": 4.2,
+        "penalty": SAFESAC_PENALTY,
+        "store_interventions": True,
+    },
     "spar": {"agent": "spar", "penalty": SPAR_PENALTY},
     "spar_cold": {"agent": "spar", "penalty": SPAR_PENALTY, "warm_start": False},
     "spar_algorithm1": {
