@@ -3,8 +3,8 @@
 Each agent trains on Thruxton through the real ``Trainer`` (192x144 camera, SPAR crop, frozen
 VAE encode per frame, replay of features, one batch-256 update per step after the warm-up).
 The warm-up steps fill the buffer untimed; then ``--steps`` steps with updates are timed by wall
-clock and by the main process's CPU time. Evaluation and checkpoints are pushed out of the timed
-window (they are not per-step work). Each agent runs in two modes, serial
+clock and by the main process's CPU time. Evaluation, the final laps and checkpoints are pushed
+out of the timed window (they are not per-step work). Each agent runs in two modes, serial
 (``overlap_env_step=False``: env step, encode and update one after the other on one core) and
 overlapped (the default: the env step and the encode run in the env worker process during the
 update), alternated ``--repeats`` times so that a slow spell of a shared machine hits both; the
@@ -77,6 +77,7 @@ def bench_config(name: str, args: argparse.Namespace, steps: int, warmup: int, o
         warmup_steps=warmup,
         random_steps=warmup,  # the timed steps are the learner's own (SPAR's release waits 5,000)
         eval_interval=10**9,
+        final_laps=0,  # the laps that end a run are not per-step work (nor in trees before them)
         checkpoint_interval=10**9,
         log_interval=10**9,
         device=args.device,
