@@ -310,3 +310,38 @@ def test_violations_per_km_after_a_step_count_the_episodes_that_ended_after_it()
     assert violations_per_km_after(episodes, 0) == pytest.approx(3 / 6)
     assert violations_per_km_after(episodes, 250) == pytest.approx(1 / 3)  # ended after step 250
     assert math.isnan(violations_per_km_after(episodes, 400))
+
+
+def _row(key: str, seeds: int, **means: float) -> dict[str, Any]:
+    """A summarised row: each metric's mean, and an interval of +-1 around it."""
+    row: dict[str, Any] = {"agent": agent_label(key), "key": key, "seeds": seeds}
+    for metric in METRICS:
+        mean = means.get(metric, math.nan)
+        row[f"{metric}_mean"], row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = mean, mean - 1, mean + 1
+    return row
+
+
+def test_every_agent_stands_beside_its_paper_row_with_whether_the_paper_lies_in_our_interval() -> None:
+    from hjspar.experiments.table1_report import PAPER, against_paper
+
+    rows = [
+        _row("spar_hj_rescues", 3, ECP_all=80.0, ECP=100.0, AATS_all=35.0, violations_per_km=2.5),
+        _row("safesac_stored@5", 1, ECP_all=62.0),
+        _row("saferandom", 5, ECP=100.0),  # no evaluations over a run: its laps are tested
+        _row("saclag", 3, ECP_all=50.0),  # no paper row
+        _row("classical", 3, ECP=100.0),
+    ]
+    compared = {(c["agent"], c["metric"]): c for c in against_paper(rows)}
+    assert {agent for agent, _ in compared} == {
+        agent_label("spar_hj_rescues"),
+        agent_label("safesac_stored@5"),
+        "SafeRandom",
+    }
+    ecp = compared[(agent_label("spar_hj_rescues"), "ECP")]
+    assert ecp["paper"] == PAPER["spar"]["ECP"] == 80.4 and ecp["ours_metric"] == "ECP_all"
+    assert ecp["within"] is True and ecp["also"] == {"ECP": 100.0}
+    assert compared[(agent_label("spar_hj_rescues"), "AATS")]["within"] is False  # 41.7 vs 35 +- 1
+    assert compared[(agent_label("spar_hj_rescues"), "violations_per_km")]["within"] is False
+    assert compared[(agent_label("safesac_stored@5"), "ECP")]["within"] is None  # one seed
+    random_laps = compared[("SafeRandom", "ECP")]
+    assert random_laps["ours_metric"] == "ECP" and random_laps["within"] is True

@@ -29,7 +29,9 @@ from hjspar.experiments.table1 import (
 )
 
 __all__ = [
+    "PAPER",
     "TABLE1_COLUMNS",
+    "against_paper",
     "differences",
     "plot_critic_gap",
     "plot_figures",
@@ -112,8 +114,98 @@ def differences(config: Table1Config, results: Sequence[dict[str, Any]]) -> list
     return rows
 
 
+# The paper's Thruxton figures (Tables 1 and 4; shared/L2R_TASK.md): per agent (the preset's agent,
+# or the baseline's key), metric -> value. Its safety rates are "over training"; which count of
+# interventions it reports (steps or events) is not said, so both of ours stand beside it.
+PAPER: dict[str, dict[str, float]] = {
+    "random": {"ECP": 0.5, "AATS": 11.9},
+    "saferandom": {"ECP": 100.0, "AATS": 10.9},
+    "sac": {"ECP": 18.8, "AATS": 41.1},
+    "safesac": {"ECP": 62.2, "AATS": 10.3, "interventions_per_km": 2.41, "violations_per_km": 0.22},
+    "spar": {"ECP": 80.4, "AATS": 41.7, "interventions_per_km": 1.37, "violations_per_km": 0.11},
+}
+# (paper metric, ours: the metric whose 95% interval is tested, then those shown beside it)
+PAPER_COMPARISONS = (
+    ("ECP", ("ECP_all", "ECP")),
+    ("AATS", ("AATS_all", "AATS")),
+    ("interventions_per_km", ("intervention_events_per_km", "interventions_per_km")),
+    ("violations_per_km", ("violations_per_km", "second_half_violations_per_km")),
+)
+
+# how the paper table names each of ours
+_OURS = {
+    "ECP_all": "all evaluations",
+    "ECP": "last evaluations",
+    "AATS_all": "all evaluations",
+    "AATS": "last evaluations",
+    "intervention_events_per_km": "events",
+    "interventions_per_km": "intervened steps",
+    "violations_per_km": "whole run",
+    "second_half_violations_per_km": "second half",
+}
+
+
+def _paper_row(key: str) -> dict[str, float] | None:
+    from hjspar.training.config import PRESETS
+
+    preset = agent_preset(key)
+    name = key.split("@")[0] if preset is None else PRESETS[preset]["agent"]
+    return PAPER.get(name)
+
+
+def against_paper(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each agent's numbers beside the paper's (its agent's row, e.g. every SPAR variant beside
+    SPAR): ``paper``, ``ours`` (the tested metric's mean), its 95% bootstrap interval over seeds
+    and ``within``, whether the paper's figure lies in it (None with fewer than two seeds)."""
+    out = []
+    for row in rows:
+        paper = _paper_row(row["key"])
+        if paper is None or not row["seeds"]:
+            continue
+        for metric, candidates in PAPER_COMPARISONS:
+            if metric not in paper:
+                continue
+            # the first with a value (the baselines have no evaluations over a run, only laps)
+            tested = next((m for m in candidates if not math.isnan(row[f"{m}_mean"])), candidates[0])
+            shown = [m for m in candidates if m != tested]
+            low, high = row[f"{tested}_ci_low"], row[f"{tested}_ci_high"]
+            within = None if row["seeds"] < 2 or math.isnan(low) else bool(low <= paper[metric] <= high)
+            out.append(
+                {
+                    "agent": row["agent"],
+                    "metric": metric,
+                    "paper": paper[metric],
+                    "ours_metric": tested,
+                    "ours": row[f"{tested}_mean"],
+                    "ci_low": low,
+                    "ci_high": high,
+                    "within": within,
+                    "also": {m: row[f"{m}_mean"] for m in shown},
+                }
+            )
+    return out
+
+
+def _paper_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
+    lines = [
+        "| agent | metric | paper | ours (mean over seeds) | 95% CI | paper's figure inside | also |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in against_paper(rows):
+        ours = "n/a" if math.isnan(c["ours"]) else f"{c['ours']:.2f}"
+        ci = "n/a" if math.isnan(c["ci_low"]) else f"[{c['ci_low']:.2f}, {c['ci_high']:.2f}]"
+        within = {None: "n/a (one seed)", True: "yes", False: "no"}[c["within"]]
+        also = ", ".join(f"{_OURS[m]} {v:.2f}" for m, v in c["also"].items() if not math.isnan(v))
+        lines.append(
+            f"| {c['agent']} | {c['metric']} | {c['paper']:g} | {_OURS[c['ours_metric']]} {ours} | {ci} "
+            f"| {within} | {also} |"
+        )
+    return lines
+
+
 def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[dict[str, Any]] = ()) -> None:
-    """table1.csv, differences.csv and tables.md (Tables 1 and 4, the differences)."""
+    """table1.csv, differences.csv and tables.md (Tables 1 and 4, the differences, the paper's
+    figures beside ours)."""
     with atomic_write(out / "table1.csv", "w") as f:
         writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
         writer.writeheader()
@@ -168,6 +260,14 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[d
     text = "## Table 1\n\n" + "\n".join(table1) + "\n\n## Table 4\n\n" + "\n".join(table4) + "\n"
     if compared:
         text += "\n## Differences (95% bootstrap intervals over seeds)\n\n" + "\n".join(compared_lines) + "\n"
+    paper = _paper_lines(rows)
+    if len(paper) > 2:
+        text += (
+            "\n## Against the paper (Thruxton, its Tables 1 and 4; ECP and AATS averaged over all"
+            " evaluations, as the paper appears to, the safety rates over the whole run)\n\n"
+            + "\n".join(paper)
+            + "\n"
+        )
     with atomic_write(out / "tables.md", "w") as f:
         f.write(text)
 
