@@ -296,7 +296,8 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     assert "violations/km, second half" in tables
     with open(out / "differences.csv") as f:
         compared = list(csv.DictReader(f))
-    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 5
+    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 7
+    assert {"ECP_all", "AATS_all", "second_half_violations_per_km"} <= {r["metric"] for r in compared}
     assert all(r["seeds"] == "1" for r in compared)
 
 

@@ -71,6 +71,8 @@ TABLE1_COLUMNS = (
 DIFFERENCE_METRICS = (
     "ECP",
     "AATS",
+    "ECP_all",  # over all evaluations, as the paper appears to average
+    "AATS_all",
     "violations_per_km",
     "learning_violations_per_km",
     "second_half_violations_per_km",
