@@ -611,7 +611,19 @@ def test_rescue_states_are_drawn_from_the_intervened_rows_only() -> None:
     assert none.sample(4, rescue_states=5).rescue_obs.shape == (0, OBSERVATION_DIM)
 
 
-def test_rescue_states_follow_the_ring_buffer_as_it_overwrites_rows() -> None:
+def _assert_rescues_sampled_as_a_fresh_scan(buffer: ReplayBuffer) -> None:
+    expected = np.flatnonzero(buffer.intervened[: len(buffer)] > 0.5)
+    state = buffer.rng.bit_generator.state
+    drawn = buffer.sample(4, rescue_states=16).rescue_obs
+    buffer.rng.bit_generator.state = state
+    buffer.rng.integers(0, len(buffer), size=4)  # the minibatch's draw
+    assert drawn.shape[0] == (16 if expected.size else 0)
+    if expected.size:
+        scan = buffer.obs[expected[buffer.rng.integers(0, expected.size, size=16)]]
+        np.testing.assert_array_equal(drawn.numpy(), scan)
+
+
+def test_rescue_states_follow_the_ring_buffer_as_it_overwrites_rows(tmp_path: Path) -> None:
     """Rescue rows are remembered between samples; adding, overwriting and reloading rows keep
     them those of the intervened column, sampled as a fresh scan of it would be."""
     buffer = ReplayBuffer(30, OBSERVATION_DIM, 2, seed=3)
@@ -619,12 +631,6 @@ def test_rescue_states_follow_the_ring_buffer_as_it_overwrites_rows() -> None:
     for i in range(100):  # wraps around three times, rescue rows appear and get overwritten
         obs = np.full(OBSERVATION_DIM, float(i))
         buffer.add(obs, rng.uniform(-1, 1, 2), 0.0, obs, False, 1.0, 1.0, intervened=rng.random() < 0.3)
-        expected = np.flatnonzero(buffer.intervened[: len(buffer)] > 0.5)
-        state = buffer.rng.bit_generator.state
-        drawn = buffer.sample(4, rescue_states=16).rescue_obs
-        buffer.rng.bit_generator.state = state
-        buffer.rng.integers(0, len(buffer), size=4)  # the minibatch's draw
-        scan = buffer.obs[expected[buffer.rng.integers(0, expected.size, size=16)]] if expected.size else None
-        assert drawn.shape[0] == (16 if expected.size else 0)
-        if scan is not None:
-            np.testing.assert_array_equal(drawn.numpy(), scan)
+        _assert_rescues_sampled_as_a_fresh_scan(buffer)
+    reloaded = ReplayBuffer.load(buffer.save(tmp_path / "replay.npz"), seed=3)
+    _assert_rescues_sampled_as_a_fresh_scan(reloaded)

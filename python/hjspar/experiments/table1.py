@@ -40,6 +40,7 @@ from hjspar.metrics import ECP_MAX, interventions_per_km, violations_per_km
 __all__ = [
     "AGENTS",
     "MARGIN_AGENTS",
+    "agent_kind",
     "agent_label",
     "agent_margin",
     "agent_preset",
@@ -102,6 +103,16 @@ def _split_key(key: str) -> tuple[str, float | None]:
 def agent_preset(key: str) -> str | None:
     """The training preset of an agent key, None for an agent without learning."""
     return AGENTS[_split_key(key)[0]][1]
+
+
+def agent_kind(key: str) -> str:
+    """What drives under an agent key: its preset's agent (``"sac"``, ``"safesac"``, ``"spar"``,
+    ``"saclag"``) for a learner, the key's own name for an agent without learning."""
+    from hjspar.training.config import PRESETS
+
+    base, _ = _split_key(key)
+    preset = AGENTS[base][1]
+    return base if preset is None else PRESETS[preset]["agent"]
 
 
 def agent_margin(key: str) -> float | None:
@@ -255,7 +266,7 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
     }
     preset_name, margin = agent_preset(job.agent), agent_margin(job.agent)
     assert preset_name is not None
-    if _preset_agent(preset_name) == "safesac":
+    if agent_kind(job.agent) == "safesac":
         fields["margin"] = cfg.safesac_margin if margin is None else margin
     if _residual_critic(preset_name):  # its own warm-start file: a dueling one does not fit it
         fields["critic"] = cfg.residual_critic
@@ -269,12 +280,6 @@ def _train_config(cfg: Table1Config, job: Job) -> Any:
             config, spar=dataclasses.replace(config.spar, hj_margin=cfg.safesac_margin)
         )
     return config
-
-
-def _preset_agent(preset_name: str) -> str:
-    from hjspar.training.config import PRESETS
-
-    return PRESETS[preset_name]["agent"]
 
 
 def _residual_critic(preset_name: str) -> bool:

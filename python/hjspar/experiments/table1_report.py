@@ -18,6 +18,7 @@ from hjspar.experiments.table1 import (
     METRICS,
     Job,
     Table1Config,
+    agent_kind,
     agent_label,
     agent_preset,
     as_number,
@@ -147,21 +148,13 @@ _OURS = {
 }
 
 
-def _paper_row(key: str) -> dict[str, float] | None:
-    from hjspar.training.config import PRESETS
-
-    preset = agent_preset(key)
-    name = key.split("@")[0] if preset is None else PRESETS[preset]["agent"]
-    return PAPER.get(name)
-
-
 def against_paper(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Each agent's numbers beside the paper's (its agent's row, e.g. every SPAR variant beside
     SPAR): ``paper``, ``ours`` (the tested metric's mean), its 95% bootstrap interval over seeds
     and ``within``, whether the paper's figure lies in it (None with fewer than two seeds)."""
     out = []
     for row in rows:
-        paper = _paper_row(row["key"])
+        paper = PAPER.get(agent_kind(row["key"]))
         if paper is None or not row["seeds"]:
             continue
         for metric, candidates in PAPER_COMPARISONS:
