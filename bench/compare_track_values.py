@@ -1,6 +1,8 @@
 """Compares two ``hjspar-solve`` outputs of the same plan: the largest value difference, in metres
 and in float32 ulps (of the baseline's value, or of 1 m where the value is smaller: near the
-zero level an ulp of the value itself says nothing), and the recorded solve time of each.
+zero level an ulp of the value itself says nothing), and whether every segment took the same
+steps to the same stop. (The files hold no solve times, so that a re-solve reproduces a file's
+SHA-256: take the times from ``hjspar-solve``'s log, a line per segment and the total.)
 
 Used to check that a faster solver gives today's values (issue 18):
 
@@ -17,11 +19,6 @@ import numpy as np
 from hjspar.track_value import TrackValue, load_track_value
 
 
-def solve_seconds(value: TrackValue) -> float:
-    """The segments' solve times added up (as recorded by hjspar-solve)."""
-    return float(sum(info.get("seconds", 0.0) for info in value.solve_info))
-
-
 def compare(baseline: TrackValue, new: TrackValue) -> str:
     if [s.to_dict() for s in baseline.segments] != [s.to_dict() for s in new.segments]:
         raise ValueError("the two files hold different segment plans")
@@ -36,13 +33,11 @@ def compare(baseline: TrackValue, new: TrackValue) -> str:
     same_stops = [(i.get("steps"), i.get("stop_reason")) for i in baseline.solve_info] == [
         (i.get("steps"), i.get("stop_reason")) for i in new.solve_info
     ]
-    t0, t1 = solve_seconds(baseline), solve_seconds(new)
     return "\n".join(
         [
             f"segments {len(baseline.values)}, nodes {total:,}: {differ:,} differ",
             f"max |dV| {worst:.3g} m ({worst_ulps:.0f} float32 ulp of max(|V|, 1 m))",
             f"same steps and stop reason in every segment: {'yes' if same_stops else 'NO'}",
-            f"solve time (sum over segments) {t0:.1f} s against {t1:.1f} s: {t0 / t1:.2f}x",
         ]
     )
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import hjspar
-from conftest import SMALL
+from conftest import SMALL, TINY
 from hjspar import tracks
 from hjspar.cli import solve as solve_cli
 from hjspar.segments import SolveParams, plan_segments, segment_l, stopping_distance
@@ -121,6 +122,22 @@ def test_value_file_round_trips_and_damage_is_detected(oval_value: hjspar.TrackV
     (tmp_path / "cut.hjv").write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match="not a complete hjspar track value file"):
         load_track_value(tmp_path / "cut.hjv")
+
+
+def test_a_re_solve_from_another_folder_writes_the_same_bytes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No solve time and no folder in the file: its SHA-256 names the value, and the command
+    that made it reproduces it."""
+    for folder in ("one", "two"):
+        (tmp_path / folder).mkdir()
+        shutil.copy(tracks.bundled("oval"), tmp_path / folder / "oval.csv")
+    absolute = tmp_path / "one" / "oval.hjv"
+    assert solve_cli.main([str(tmp_path / "one" / "oval.csv"), "-o", str(absolute), *TINY]) == 0
+    monkeypatch.chdir(tmp_path / "two")
+    assert solve_cli.main(["oval.csv", "-o", "oval.hjv", *TINY]) == 0
+    assert (tmp_path / "two" / "oval.hjv").read_bytes() == absolute.read_bytes()
+    assert load_track_value(absolute).track.source == "oval.csv"
 
 
 def test_interrupted_solve_resumes_with_the_missing_segments(

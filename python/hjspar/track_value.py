@@ -142,12 +142,16 @@ class TrackValue:
             "dynamics": self.params.dynamics.to_dict(),
             "settings": self.params.settings.to_dict(),
             "track": {
-                "source": self.track.source,
+                # the file's name, not the path it was given by: a solve from another folder
+                # writes the same bytes, so a value file's SHA-256 names its content
+                "source": Path(self.track.source).name,
                 "fingerprint": self.track.fingerprint,
                 "length": self.track.length,
             },
             "segments": [s.to_dict() for s in self.segments],
-            "solve_info": self.solve_info,
+            # without wall-clock times (hjspar-solve prints them): the file is a function of the
+            # plan and the build, and re-solving reproduces its hash
+            "solve_info": [{k: v for k, v in info.items() if k != "seconds"} for info in self.solve_info],
             "off_grid_value": OFF_GRID_VALUE,
             "control_units": {
                 "steer": vehicle.MAX_STEER,

@@ -121,16 +121,16 @@ def pretrain_vae(
         if stopped and history:
             log(f"VAE: time limit reached during epoch {epoch + 1}; keeping epoch {epoch}")
             break
+        # no wall-clock time in the file: the same data and config write the same bytes
         record = {
             "epoch": epoch + 1,
             "train_loss": total / max(seen, 1),
             "validation_loss": evaluate(vae, val, device, 256, cfg.kl_weight),
-            "seconds": time.perf_counter() - start,
         }
         history.append(record)
         log(
             f"VAE epoch {epoch + 1}: train {record['train_loss']:.1f}, validation "
-            f"{record['validation_loss']:.1f} per frame ({record['seconds']:.0f} s)"
+            f"{record['validation_loss']:.1f} per frame ({time.perf_counter() - start:.0f} s)"
         )
         save_vae(vae, output, {"config": dataclasses.asdict(cfg), "history": history})
         if stopped:
