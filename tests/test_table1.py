@@ -126,7 +126,8 @@ def test_the_input_files_are_compared_by_content_not_by_path(tmp_path: Path, ova
     config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
     run_table1(config, out)
     stored = json.loads((out / "experiment.json").read_text())
-    assert stored["input_paths"]["value"] == str(oval_value_file) and "value" not in stored
+    assert stored["input_files"]["value"] == oval_value_file.name and "value" not in stored
+    assert str(oval_value_file.parent) not in (out / "experiment.json").read_text()  # no machine path
     assert len(stored["value_sha256"]) == 64 and stored["vae_sha256"] is None
     run_table1(dataclasses.replace(config, value=str(moved)), out)  # the same file elsewhere resumes
     moved.write_bytes(oval_value_file.read_bytes() + b"\0")
@@ -140,7 +141,7 @@ def test_a_directory_that_named_its_inputs_by_path_is_read_by_their_content(
     config = Table1Config(value=str(oval_value_file), track="oval", seeds=1, agents=("classical",))
     run_table1(config, tmp_path)
     stored = json.loads((tmp_path / "experiment.json").read_text())
-    old = {k: v for k, v in stored.items() if not k.endswith("_sha256") and k != "input_paths"}
+    old = {k: v for k, v in stored.items() if not k.endswith("_sha256") and k != "input_files"}
     old |= {"value": str(oval_value_file), "vae": None, "critic": None}  # the form before hashes
     (tmp_path / "experiment.json").write_text(json.dumps(old))
     run_table1(config, tmp_path)

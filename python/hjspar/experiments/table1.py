@@ -513,7 +513,8 @@ INPUT_FILES = ("value", "vae", "critic", "residual_critic")
 def _experiment_settings(
     config: Table1Config, *, compare_inputs: bool
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(the settings an experiment directory must share, a record of where its inputs lay).
+    """(the settings an experiment directory must share, a record of its input files' names:
+    not their paths, which are one machine's).
     Without ``compare_inputs`` (a report, which reads only the finished runs) the input files are
     neither read nor compared."""
     from hjspar.training.checkpoint import file_sha256
@@ -524,7 +525,8 @@ def _experiment_settings(
     for field in INPUT_FILES:
         name = getattr(config, field)
         settings[f"{field}_sha256"] = None if name is None else file_sha256(Path(name))
-    return settings, {"input_paths": {field: getattr(config, field) for field in INPUT_FILES}}
+    names = {f: None if getattr(config, f) is None else Path(getattr(config, f)).name for f in INPUT_FILES}
+    return settings, {"input_files": names}
 
 
 def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
