@@ -35,7 +35,11 @@ def dataset_dir(oval_value, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def pretrained(dataset_dir: Path, oval_value, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    out = tmp_path_factory.mktemp("pretrained")
+    return _pretrain(dataset_dir, oval_value, tmp_path_factory.mktemp("pretrained"))
+
+
+def _pretrain(dataset_dir: Path, oval_value, out: Path) -> tuple[Path, Path]:
+    """A small VAE and critic pretrained on the oval records into ``out``, on one thread."""
     dataset = open_dataset(dataset_dir)
     torch.set_num_threads(1)
     pretrain_vae(
@@ -77,19 +81,9 @@ def test_the_pretrained_files_are_a_function_of_their_inputs(
 ) -> None:
     """The same records and config write the same bytes (no wall-clock time, no output path in
     the files), so a rebuilt VAE or critic is checked against a recorded SHA-256."""
-    dataset = open_dataset(dataset_dir)
-    torch.set_num_threads(1)
-    pretrain_vae(
-        dataset,
-        tmp_path / "vae.pt",
-        VAEPretrainConfig(frames=200, epochs=1, batch_size=32),
-        log=lambda s: None,
-    )
-    assert (tmp_path / "vae.pt").read_bytes() == pretrained[0].read_bytes()
-    config = CriticPretrainConfig(epochs=2, actor_epochs=1, simulator_states=20, max_records=500)
-    extractor = FeatureExtractor.from_file(tmp_path / "vae.pt")
-    pretrain_critic(dataset, extractor, tmp_path / "critic.pt", config, value=oval_value, log=lambda s: None)
-    assert (tmp_path / "critic.pt").read_bytes() == pretrained[1].read_bytes()
+    vae, critic = _pretrain(dataset_dir, oval_value, tmp_path)
+    assert vae.read_bytes() == pretrained[0].read_bytes()
+    assert critic.read_bytes() == pretrained[1].read_bytes()
 
 
 def test_the_residual_warm_start_file(residual_critic: Path) -> None:

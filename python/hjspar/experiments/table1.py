@@ -525,8 +525,8 @@ def _experiment_settings(
     for field in INPUT_FILES:
         name = getattr(config, field)
         settings[f"{field}_sha256"] = None if name is None else file_sha256(Path(name))
-    names = {f: None if getattr(config, f) is None else Path(getattr(config, f)).name for f in INPUT_FILES}
-    return settings, {"input_files": names}
+    paths = {field: getattr(config, field) for field in INPUT_FILES}
+    return settings, {"input_files": {f: None if p is None else Path(p).name for f, p in paths.items()}}
 
 
 def _inputs_by_content(stored: dict[str, Any]) -> dict[str, Any]:
