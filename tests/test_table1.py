@@ -12,7 +12,15 @@ from typing import Any
 import pytest
 
 from hjspar.cli.experiment import main as experiment_main
-from hjspar.experiments.table1 import METRICS, Job, Table1Config, _train_config, agent_label, run_table1
+from hjspar.experiments.table1 import (
+    METRICS,
+    Job,
+    Table1Config,
+    _train_config,
+    agent_label,
+    publish_runs,
+    run_table1,
+)
 
 BASELINES = ("random", "saferandom", "classical")
 
@@ -96,6 +104,83 @@ def test_a_report_applies_the_capped_completion_to_recorded_runs(
     argv += ["--agents", "classical,sac", "--margin", "5.5", "-o", str(tmp_path), "--report-only"]
     assert experiment_main(argv) == 0  # a report needs none of the input files
     assert "| Classical (pure pursuit) | 1 | 100.0 +- 0.0 |" in capsys.readouterr().out
+
+
+def _finished_learner_run(rundir: Path, value: Path) -> None:
+    """A learner's run as training leaves it: records, an event file, a lock and a checkpoint."""
+    rundir.mkdir(parents=True)
+    columns = "step,ECP,AATS,ED,ADE,TrA,TrE,MS,interventions_per_km,violations_per_km"
+    (rundir / "eval.csv").write_text(columns + "\n5000,100,30,100,1,1,0.1,9,0,0\n")
+    (rundir / "episodes.csv").write_text("step,distance_m,interventions,violation\n10,1000,0,0\n")
+    (rundir / "config.json").write_text(
+        json.dumps({"agent": "sac", "value": str(value), "vae": None}, indent=2)
+    )
+    inputs = {"value": {"path": str(value), "sha256": "ab" * 32}, "training_code": {"sha256": "cd" * 32}}
+    (rundir / "inputs.json").write_text(json.dumps(inputs, indent=1))
+    (rundir / "events.out.tfevents.1.vm.2.0").write_bytes(b"\0events")
+    (rundir / ".lock").write_text("")
+    (rundir / "checkpoint").mkdir()
+    (rundir / "checkpoint" / "state.json").write_text("{}")
+    (rundir / "result.json").write_text(json.dumps({"agent": "sac", "seed": 0, "ECP": 100.0}))
+
+
+def test_publishing_copies_finished_runs_without_checkpoints_or_the_machines_paths(
+    tmp_path: Path, oval_value_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    work, results = tmp_path / "work", tmp_path / "results"
+    config = Table1Config(
+        value=str(oval_value_file),
+        track="oval",
+        seeds=2,
+        agents=("classical", "sac"),
+        train_overrides={"eval_max_steps": 50_000},  # what the CLI passes
+    )
+    run_table1(dataclasses.replace(config, agents=("classical",), seeds=1), work)
+    _finished_learner_run(Job("sac", 0).directory(work), oval_value_file.absolute())
+    Job("sac", 1).directory(work).mkdir(parents=True)  # unfinished: a checkpoint, no result.json
+    published = publish_runs(config, work, results)
+    assert published == [Job("classical", 0), Job("sac", 0)]
+    sac = Job("sac", 0).directory(results)
+    assert sorted(p.name for p in sac.iterdir()) == [
+        "config.json",
+        "episodes.csv",
+        "eval.csv",
+        "inputs.json",
+        "result.json",
+    ]
+    assert json.loads((sac / "config.json").read_text()) == {
+        "agent": "sac",
+        "value": oval_value_file.name,
+        "vae": None,
+    }
+    inputs = json.loads((sac / "inputs.json").read_text())
+    assert inputs["value"] == {"path": oval_value_file.name, "sha256": "ab" * 32}
+    assert inputs["training_code"] == {"sha256": "cd" * 32}
+    assert (sac / "eval.csv").read_bytes() == (Job("sac", 0).directory(work) / "eval.csv").read_bytes()
+    assert not Job("sac", 1).directory(results).exists()
+    assert (results / "experiment.json").read_bytes() == (work / "experiment.json").read_bytes()
+    argv = ["table1", "--value", str(oval_value_file), "--track", "oval", "--seeds", "2"]
+    argv += ["--agents", "classical,sac", "-o", str(results), "--report-only", "--runs-from", str(work)]
+    assert experiment_main(argv) == 0
+    out = capsys.readouterr().out
+    assert "published 2 finished runs" in out and "| SAC | 1 | 100.0 +- 0.0 |" in out
+    with pytest.raises(ValueError, match="same directory"):
+        publish_runs(config, work, work)
+    (Job("sac", 0).directory(work) / "inputs.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"inputs.json: not valid JSON"):
+        publish_runs(config, work, results)
+
+
+def test_publishing_is_a_report_and_names_a_bad_source(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    value = tmp_path / "v.hjv"
+    value.write_bytes(b"")
+    base = ["table1", "--value", str(value), "-o", str(tmp_path / "results")]
+    assert experiment_main([*base, "--runs-from", str(tmp_path)]) == 2
+    assert "--runs-from: only with --report-only" in capsys.readouterr().err
+    assert experiment_main([*base, "--report-only", "--runs-from", str(tmp_path / "none")]) == 2
+    assert "not an experiment directory" in capsys.readouterr().err
 
 
 def test_other_settings_do_not_reuse_a_directory(tmp_path: Path, oval_value_file: Path) -> None:

@@ -19,6 +19,7 @@ from hjspar.experiments.table1 import (
     Job,
     Table1Config,
     agent_label,
+    publish_runs,
     run_table1,
 )
 from hjspar.track_value import check_track_value_file
@@ -73,6 +74,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="train nothing: write the tables and figures of the runs finished so far",
     )
+    p.add_argument(
+        "--runs-from",
+        type=Path,
+        help="with --report-only: first copy the finished runs of this experiment directory into "
+        "-o (a results folder: no checkpoints, event files or locks; inputs named by file name)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,9 +110,14 @@ def run(args: argparse.Namespace) -> int:
             path = getattr(args, name)
             if path is not None and not args.report_only and not path.is_file():
                 raise ValueError(f"--{name.replace('_', '-')}: no such file: {path}")
+        if args.runs_from is not None and not args.report_only:
+            raise ValueError("--runs-from: only with --report-only (it publishes finished runs)")
         if not args.report_only:
             check_track_value_file(args.value)
         check_writable_dir(args.output)
+        if args.runs_from is not None:
+            published = publish_runs(config, args.runs_from, args.output)
+            print(f"published {len(published)} finished runs from {args.runs_from}", flush=True)
 
         def progress(job: Job, result: dict[str, Any]) -> None:
             print(

@@ -51,6 +51,7 @@ __all__ = [
     "Table1Config",
     "run_job",
     "run_table1",
+    "publish_runs",
     "violations_per_km_after",
 ]
 
@@ -231,6 +232,65 @@ def _marker(job: Job, out: Path) -> Path:
 
 def is_finished(job: Job, out: Path) -> bool:
     return _marker(job, out).is_file()
+
+
+# What a results folder keeps of a finished run: the files at the top of its directory, but not
+# these (nor its ``checkpoint/`` folder).
+UNPUBLISHED = ("events.out.tfevents*", ".lock", "*.log")
+# The run records that name input files: (their JSON indent, the keys of config.json's paths).
+_RECORDS = {"config.json": (2, ("value", "vae", "critic")), "inputs.json": (1, ())}
+
+
+def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
+    """Copies the finished runs of ``config``'s jobs from the experiment directory ``source`` into
+    ``out``, with ``source``'s ``experiment.json``: every file at the top of a run's directory
+    except its event files, lock and logs (no checkpoints). The copies name their input files by
+    file name, not by the paths of the machine that ran them (``inputs.json`` keeps each file's
+    SHA-256). Returns the runs copied; a run ``out`` already has is refreshed."""
+    source, out = Path(source), Path(out)
+    if not (source / "runs").is_dir():
+        raise ValueError(f"--runs-from {source}: not an experiment directory (no runs/ in it)")
+    if source.resolve() == out.resolve():
+        raise ValueError(f"--runs-from {source}: the same directory as -o; give the experiment's own")
+    published = []
+    for job in (Job(a, s) for s in range(config.seeds) for a in config.agents):
+        if not is_finished(job, source):
+            continue
+        rundir = job.directory(source)
+        for path in sorted(rundir.iterdir()):
+            if path.is_file() and not any(path.match(pattern) for pattern in UNPUBLISHED):
+                _publish_file(path, job.directory(out) / path.name)
+        published.append(job)
+    if (source / "experiment.json").is_file():
+        _publish_file(source / "experiment.json", out / "experiment.json")
+    return published
+
+
+def _publish_file(path: Path, target: Path) -> None:
+    data = path.read_bytes()
+    if path.name in _RECORDS:
+        indent, _ = _RECORDS[path.name]
+        try:
+            record = json.loads(data)
+        except ValueError as err:
+            raise ValueError(f"{path}: not valid JSON ({err})") from err
+        data = json.dumps(_file_names(path, record), indent=indent).encode()
+    with atomic_write(target) as f:
+        f.write(data)
+
+
+def _file_names(path: Path, record: Any) -> Any:
+    """A run's config.json or inputs.json with each input file named by its file name."""
+    if not isinstance(record, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    named = dict(record)
+    for key in _RECORDS[path.name][1]:
+        if isinstance(named.get(key), str):
+            named[key] = Path(named[key]).name
+    for entry, value in named.items():  # inputs.json: {field: {"path", "sha256"}}
+        if isinstance(value, dict) and isinstance(value.get("path"), str):
+            named[entry] = {**value, "path": Path(value["path"]).name}
+    return named
 
 
 # --- one run ------------------------------------------------------------------------------------
