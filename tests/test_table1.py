@@ -67,19 +67,24 @@ def test_a_report_of_finished_runs_trains_nothing(tmp_path: Path, oval_value_fil
     assert "| Classical (pure pursuit) | 1 |" in (tmp_path / "tables.md").read_text()
 
 
+def _classical_and_sac(value: Path, seeds: int) -> Table1Config:
+    """The classical driver and SAC on the oval, as the CLI configures them."""
+    return Table1Config(
+        value=str(value),
+        track="oval",
+        seeds=seeds,
+        agents=("classical", "sac"),
+        train_overrides={"eval_max_steps": 50_000},  # what the CLI passes
+    )
+
+
 def test_a_report_applies_the_capped_completion_to_recorded_runs(
     tmp_path: Path, oval_value_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Runs recorded before ECP was capped at 100 (laps of 100.03 %) report 100 at most."""
     value = tmp_path / "oval.hjv"
     value.write_bytes(oval_value_file.read_bytes())
-    config = Table1Config(
-        value=str(value),
-        track="oval",
-        seeds=1,
-        agents=("classical", "sac"),
-        train_overrides={"eval_max_steps": 50_000},  # what the CLI passes
-    )
+    config = _classical_and_sac(value, seeds=1)
     run_table1(dataclasses.replace(config, agents=("classical",)), tmp_path)
     laps_file = Job("classical", 0).directory(tmp_path) / "eval.json"
     laps = json.loads(laps_file.read_text())
@@ -128,13 +133,7 @@ def test_publishing_copies_finished_runs_without_checkpoints_or_the_machines_pat
     tmp_path: Path, oval_value_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     work, results = tmp_path / "work", tmp_path / "results"
-    config = Table1Config(
-        value=str(oval_value_file),
-        track="oval",
-        seeds=2,
-        agents=("classical", "sac"),
-        train_overrides={"eval_max_steps": 50_000},  # what the CLI passes
-    )
+    config = _classical_and_sac(oval_value_file, seeds=2)
     run_table1(dataclasses.replace(config, agents=("classical",), seeds=1), work)
     _finished_learner_run(Job("sac", 0).directory(work), oval_value_file.absolute())
     Job("sac", 1).directory(work).mkdir(parents=True)  # unfinished: a checkpoint, no result.json
