@@ -165,6 +165,12 @@ def test_publishing_copies_finished_runs_without_checkpoints_or_the_machines_pat
     assert "published 2 finished runs" in out and "| SAC | 1 | 100.0 +- 0.0 |" in out
     with pytest.raises(ValueError, match="same directory"):
         publish_runs(config, work, work)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "experiment.json").write_text(json.dumps({"track": "thruxton"}))
+    with pytest.raises(ValueError, match=r"other: holds another experiment \(.*track"):
+        publish_runs(config, work, other)
+    assert not (other / "runs").exists()
     (Job("sac", 0).directory(work) / "inputs.json").write_text("{not json")
     with pytest.raises(ValueError, match=r"inputs.json: not valid JSON"):
         publish_runs(config, work, results)

@@ -252,6 +252,9 @@ def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
         raise ValueError(f"--runs-from {source}: not an experiment directory (no runs/ in it)")
     if source.resolve() == out.resolve():
         raise ValueError(f"--runs-from {source}: the same directory as -o; give the experiment's own")
+    settings = source / "experiment.json"
+    if settings.is_file():
+        _check_same_experiment(settings, out / settings.name)
     published = []
     for job in (Job(a, s) for s in range(config.seeds) for a in config.agents):
         if not is_finished(job, source):
@@ -261,9 +264,28 @@ def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
             if path.is_file() and not any(path.match(pattern) for pattern in UNPUBLISHED):
                 _publish_file(path, job.directory(out) / path.name)
         published.append(job)
-    if (source / "experiment.json").is_file():
-        _publish_file(source / "experiment.json", out / "experiment.json")
+    if settings.is_file():
+        _publish_file(settings, out / settings.name)
     return published
+
+
+def _check_same_experiment(source: Path, target: Path) -> None:
+    """Refuses to publish into a folder that holds another experiment (other settings)."""
+    if not target.is_file():
+        return
+    theirs, ours = (runner.read_marker(path) for path in (target, source))
+    if not isinstance(theirs, dict) or not isinstance(ours, dict):
+        raise ValueError(
+            f"{target if not isinstance(theirs, dict) else source}: not an experiment's settings"
+        )
+    changed = sorted(
+        k for k in set(theirs) | set(ours) if k != "input_files" and theirs.get(k) != ours.get(k)
+    )
+    if changed:
+        raise ValueError(
+            f"{target.parent}: holds another experiment ({', '.join(changed)} differ from "
+            f"{source}); publish into an empty folder"
+        )
 
 
 def _publish_file(path: Path, target: Path) -> None:
