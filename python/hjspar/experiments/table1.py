@@ -11,7 +11,7 @@ Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
 The runs go through the experiments' runner (``runner``: resume, a process pool or Ray, one
 Ctrl-C policy). A finished run writes ``result.json`` and is never rerun (a report recomputes its
 entry from the run's per-lap files, with the metrics' current definitions); the tables and
-figures are ``table1_report``'s. A table entry is, per seed, the
+figures are ``table1_report``'s. ``publish_runs`` copies the finished runs into a results folder. A table entry is, per seed, the
 mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
 evaluation laps), then mean and std over seeds. Interventions/km (per intervened step and per
 intervention event, a maximal run of intervened steps) and violations/km are over the training
