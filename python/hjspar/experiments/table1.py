@@ -8,15 +8,16 @@ Every (agent, seed) is one run in ``DIR/runs/<agent>/seed<k>/``:
 - the agents without learning (Random, SafeRandom, the classical driver) run
   ``BASELINE_EVALUATIONS`` evaluation laps per seed (start line, one lap).
 
-The runs go through the experiments' runner (``runner``: resume, a process pool or Ray, one
-Ctrl-C policy). A finished run writes ``result.json`` and is never rerun (a report recomputes its
-entry from the run's per-lap files, with the metrics' current definitions); the tables and
-figures are ``table1_report``'s. ``publish_runs`` copies the finished runs into a results folder. A table entry is, per seed, the
-mean of the last three evaluations (learners: every ``eval_interval`` steps; baselines: their
-evaluation laps), then mean and std over seeds. Interventions/km (per intervened step and per
-intervention event, a maximal run of intervened steps) and violations/km are over the training
-episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the baselines, per
-kilometre of path driven; runs recorded before events were counted have no events column (n/a).
+The runs go through the experiments' runner (``runner``: resume, a process pool or Ray, one Ctrl-C
+policy). A finished run writes ``result.json`` and is never rerun (a report recomputes its entry
+from the run's per-lap files, with the metrics' current definitions); the tables and figures are
+``table1_report``'s. ``publish_runs`` copies the finished runs into a results folder. A table entry
+is, per seed, the mean of the last three evaluations (learners: every ``eval_interval`` steps;
+baselines: their evaluation laps), then mean and std over seeds. Interventions/km (per intervened
+step and per intervention event, a maximal run of intervened steps) and violations/km are over the
+training episodes (the paper's Figs. 8 and 9) for learners, over the evaluation laps for the
+baselines, per kilometre of path driven; runs recorded before events were counted have no events
+column (n/a).
 """
 
 from __future__ import annotations
