@@ -168,9 +168,13 @@ def test_publishing_copies_finished_runs_without_checkpoints_or_the_machines_pat
     other = tmp_path / "other"
     other.mkdir()
     (other / "experiment.json").write_text(json.dumps({"track": "thruxton"}))
-    with pytest.raises(ValueError, match=r"other: holds another experiment \(.*track"):
+    with pytest.raises(ValueError, match=r"other: holds an experiment with other settings \(.*track"):
         publish_runs(config, work, other)
     assert not (other / "runs").exists()
+    empty = tmp_path / "empty"
+    with pytest.raises(ValueError, match=r"work: holds an experiment with other settings \(.*steps"):
+        publish_runs(dataclasses.replace(config, steps=1000), work, empty)  # not the source's
+    assert not empty.exists()
     (Job("sac", 0).directory(work) / "inputs.json").write_text("{not json")
     with pytest.raises(ValueError, match=r"inputs.json: not valid JSON"):
         publish_runs(config, work, results)

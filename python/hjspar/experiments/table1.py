@@ -254,8 +254,9 @@ def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
     if source.resolve() == out.resolve():
         raise ValueError(f"--runs-from {source}: the same directory as -o; give the experiment's own")
     settings = source / "experiment.json"
-    if settings.is_file():
-        _check_same_experiment(settings, out / settings.name)
+    for directory in (source, out):  # both hold this experiment, or nothing is copied
+        if (directory / settings.name).is_file():
+            _check_one_experiment(config, directory, compare_inputs=False)
     published = []
     for job in (Job(a, s) for s in range(config.seeds) for a in config.agents):
         if not is_finished(job, source):
@@ -268,25 +269,6 @@ def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
     if settings.is_file():
         _publish_file(settings, out / settings.name)
     return published
-
-
-def _check_same_experiment(source: Path, target: Path) -> None:
-    """Refuses to publish into a folder that holds another experiment (other settings)."""
-    if not target.is_file():
-        return
-    theirs, ours = (runner.read_marker(path) for path in (target, source))
-    if not isinstance(theirs, dict) or not isinstance(ours, dict):
-        raise ValueError(
-            f"{target if not isinstance(theirs, dict) else source}: not an experiment's settings"
-        )
-    changed = sorted(
-        k for k in set(theirs) | set(ours) if k != "input_files" and theirs.get(k) != ours.get(k)
-    )
-    if changed:
-        raise ValueError(
-            f"{target.parent}: holds another experiment ({', '.join(changed)} differ from "
-            f"{source}); publish into an empty folder"
-        )
 
 
 def _publish_file(path: Path, target: Path) -> None:
@@ -563,15 +545,7 @@ def run_table1(
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    # a directory holds one experiment; more seeds or agents may be added to it
-    settings, record = _experiment_settings(config, compare_inputs=not report_only)
-    runner.check_same_settings(
-        out / "experiment.json",
-        settings,
-        runner.dataclass_defaults(Table1Config),
-        upgrade=_inputs_by_content,
-        record=record,
-    )
+    _check_one_experiment(config, out, compare_inputs=not report_only)
     # seed-major: a partial experiment has compared every agent on its first seeds
     jobs = [Job(a, s) for s in range(config.seeds) for a in config.agents]
     if report_only:
@@ -584,6 +558,19 @@ def run_table1(
     report.write_tables(rows, out, report.differences(config, finished))
     report.plot_figures(config, out)
     return rows
+
+
+def _check_one_experiment(config: Table1Config, directory: Path, *, compare_inputs: bool) -> None:
+    """A directory holds one experiment (more seeds or agents may be added to it): its
+    ``experiment.json`` is written on first use, and other settings are refused."""
+    settings, record = _experiment_settings(config, compare_inputs=compare_inputs)
+    runner.check_same_settings(
+        directory / "experiment.json",
+        settings,
+        runner.dataclass_defaults(Table1Config),
+        upgrade=_inputs_by_content,
+        record=record,
+    )
 
 
 # What a report may change, not the runs.
