@@ -175,6 +175,14 @@ def test_publishing_copies_finished_runs_without_checkpoints_or_the_machines_pat
     with pytest.raises(ValueError, match=r"work: holds an experiment with other settings \(.*steps"):
         publish_runs(dataclasses.replace(config, steps=1000), work, empty)  # not the source's
     assert not empty.exists()
+    older = json.loads((work / "experiment.json").read_text())  # as the campaign's frozen code wrote it
+    del older["input_files"]
+    older["input_paths"] = {"value": str(oval_value_file.absolute()), "vae": None}
+    (work / "experiment.json").write_text(json.dumps(older, indent=1))
+    publish_runs(config, work, results)
+    published_settings = json.loads((results / "experiment.json").read_text())
+    assert "input_paths" not in published_settings
+    assert published_settings["input_files"] == {"value": oval_value_file.name, "vae": None}
     (Job("sac", 0).directory(work) / "inputs.json").write_text("{not json")
     with pytest.raises(ValueError, match=r"inputs.json: not valid JSON"):
         publish_runs(config, work, results)

@@ -238,8 +238,12 @@ def is_finished(job: Job, out: Path) -> bool:
 # What a results folder keeps of a finished run: the files at the top of its directory, but not
 # these (nor its ``checkpoint/`` folder).
 UNPUBLISHED = ("events.out.tfevents*", ".lock", "*.log")
-# The run records that name input files: (their JSON indent, the keys of config.json's paths).
-_RECORDS = {"config.json": (2, ("value", "vae", "critic")), "inputs.json": (1, ())}
+# The records that name input files: (their JSON indent, the keys of config.json's paths).
+_RECORDS = {
+    "config.json": (2, ("value", "vae", "critic")),
+    "inputs.json": (1, ()),
+    "experiment.json": (1, ()),
+}
 
 
 def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
@@ -247,7 +251,8 @@ def publish_runs(config: Table1Config, source: Path, out: Path) -> list[Job]:
     ``out``, with ``source``'s ``experiment.json``: every file at the top of a run's directory
     except its event files, lock and logs (no checkpoints). The copies name their input files by
     file name, not by the paths of the machine that ran them (``inputs.json`` keeps each file's
-    SHA-256). Returns the runs copied; a run ``out`` already has is refreshed."""
+    SHA-256; an ``experiment.json`` of older code, which recorded ``input_paths``, is published
+    with ``input_files``). Returns the runs copied; a run ``out`` already has is refreshed."""
     source, out = Path(source), Path(out)
     if not (source / "runs").is_dir():
         raise ValueError(f"--runs-from {source}: not an experiment directory (no runs/ in it)")
@@ -295,6 +300,9 @@ def _file_names(path: Path, record: Any) -> Any:
     for entry, value in named.items():  # inputs.json: {field: {"path", "sha256"}}
         if isinstance(value, dict) and isinstance(value.get("path"), str):
             named[entry] = {**value, "path": Path(value["path"]).name}
+    paths = named.pop("input_paths", None)  # an experiment.json of older code: {field: path}
+    if isinstance(paths, dict):
+        named["input_files"] = {f: None if p is None else Path(str(p)).name for f, p in paths.items()}
     return named
 
 
