@@ -4,7 +4,9 @@ Each agent trains on Thruxton through the real ``Trainer`` (192x144 camera, SPAR
 VAE encode per frame, replay of features, one batch-256 update per step after the warm-up).
 The warm-up steps fill the buffer untimed; then ``--steps`` steps with updates are timed by wall
 clock and by the main process's CPU time. Evaluation, the final laps and checkpoints are pushed
-out of the timed window (they are not per-step work). Each agent runs in two modes, serial
+out of the timed window (they are not per-step work): the clock stops at the last timed step,
+before the evaluation lap that ends every run since 35ca7f5 (its length depends on how the cold
+agent happens to drive). Each agent runs in two modes, serial
 (``overlap_env_step=False``: env step, encode and update one after the other on one core) and
 overlapped (the default: the env step and the encode run in the env worker process during the
 update), alternated ``--repeats`` times so that a slow spell of a shared machine hits both; the
@@ -93,9 +95,16 @@ def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str,
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(config, Path(tmp) / "run", progress=False)
         trainer.run(until=args.warmup)
+        end: list[float] = []
+
+        def stop_clock(t: Trainer) -> None:
+            # at the last step: the evaluation that ends every run comes after it, not per step
+            if t.step == config.steps:
+                end.extend((time.perf_counter(), time.process_time()))
+
         wall, cpu = time.perf_counter(), time.process_time()
-        trainer.run()
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        trainer.run(on_step=stop_clock)
+        wall, cpu = end[0] - wall, end[1] - cpu
         trainer.close()
     return {"steps_per_s_wall": args.steps / wall, "steps_per_s_cpu": args.steps / cpu}
 
