@@ -2,7 +2,8 @@
 reach the plane sweep's edge cases.
 
 tests/test_solver_plane_sweep.py checks that the sweep of ENO2/WENO3/WENO5 by pieces of planes
-(cpp/solver/src/high_order_plane_sweep.hpp) reproduces these arrays bit for bit. Made with the
+(cpp/solver/src/high_order_plane_sweep.hpp) reproduces these arrays (bit for bit in float32; in
+float64 up to how the compiler fuses multiply-adds, see the test). Made with the
 build of main at 103b0dc (before that sweep, when every such solve took the line sweep), from the
 repository root, with that build's package first on the path:
 
