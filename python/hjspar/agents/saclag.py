@@ -39,6 +39,9 @@ paper's violations/km, but a per-km budget is a per-step budget proportional to 
 car may touch the edge less often per step than a fast one), which a discounted per-step critic
 cannot state as one threshold. 1,000 steps of the 0.1 s control period are 100 s of driving:
 the default allows 2.5 s in every 100 s with a corner off the track (``--cost-limit``).
+On Thruxton this default did not bind (``results/paper_scale_robust/``, seed 0, 250k steps: lambda
+0 throughout, Q_C below d at every logged step but one): two corners off end the episode, so Q_C
+counts the few cost steps before a crash, and a budget that binds here is well below 25.
 """
 
 from __future__ import annotations
