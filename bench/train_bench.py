@@ -103,9 +103,11 @@ def bench_agent(name: str, args: argparse.Namespace, overlap: bool) -> dict[str,
                 end.extend((time.perf_counter(), time.process_time()))
 
         wall, cpu = time.perf_counter(), time.process_time()
-        trainer.run(on_step=stop_clock)
-        wall, cpu = end[0] - wall, end[1] - cpu
+        status = trainer.run(on_step=stop_clock)
         trainer.close()
+        if not end:  # Ctrl-C: the trainer stopped (and saved) before the last timed step
+            raise KeyboardInterrupt(f"{name}: {status} at step {trainer.step} of {config.steps}")
+        wall, cpu = end[0] - wall, end[1] - cpu
     return {"steps_per_s_wall": args.steps / wall, "steps_per_s_cpu": args.steps / cpu}
 
 
@@ -189,4 +191,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except KeyboardInterrupt as err:
+        raise SystemExit(f"train_bench: interrupted{f' ({err})' if str(err) else ''}; no figures") from None
