@@ -5,7 +5,9 @@ happens to drive (episode resets, interventions), so two trees' steps/s differ b
 code does on a busy machine. This times only ``SPAR.update`` on one fixed synthetic replay buffer
 (3,000 random transitions, identical across trees), in a child process per tree, the trees
 alternated ``--rounds`` times so that a slow spell of the machine hits each; it reports each
-tree's median and its ratio to the first tree's.
+tree's median and its ratio to the first tree's, and the floating-point work of one update
+(``torch.utils.flop_counter``: the matrix products, which set most of its cost), so that a
+difference of speed reads as more arithmetic or as slower code.
 
 A tree is ``PATH`` (a checkout with its built ``_core``) or ``PATH:KEY=VALUE,...`` with SPARConfig
 fields for that tree (e.g. ``/work/main:safety_actor=deterministic,safety_critic=residual``).
@@ -30,6 +32,7 @@ CHILD = r"""
 import json, sys, time
 import numpy as np
 import torch
+from torch.utils.flop_counter import FlopCounterMode
 from hjspar.agents.spar import SPAR, SPARConfig
 from hjspar.training.replay import ReplayBuffer
 
@@ -48,7 +51,10 @@ for batch in batches[:20]:
 start = time.process_time()
 for batch in batches:
     agent.update(batch, 10_000)
-print(json.dumps((time.process_time() - start) / updates * 1e3))
+ms = (time.process_time() - start) / updates * 1e3
+with FlopCounterMode(display=False) as flops:
+    agent.update(batches[0], 10_000)
+print(json.dumps([ms, flops.get_total_flops() / 1e6]))
 """
 
 
@@ -68,7 +74,8 @@ def parse_tree(spec: str) -> tuple[Path, dict[str, object]]:
     return Path(path), overrides
 
 
-def time_updates(tree: Path, settings: dict[str, object], updates: int) -> float:
+def time_updates(tree: Path, settings: dict[str, object], updates: int) -> tuple[float, float]:
+    """(CPU ms per update, MFLOP per update) of one child."""
     env = dict(os.environ, PYTHONPATH=str(tree / "python"), OMP_NUM_THREADS="1")
     out = subprocess.run(
         [sys.executable, "-c", CHILD, json.dumps(settings), str(updates)],
@@ -79,7 +86,8 @@ def time_updates(tree: Path, settings: dict[str, object], updates: int) -> float
     )
     if out.returncode != 0:
         raise SystemExit(f"update_bench: {tree}: the child failed: {out.stderr.strip().splitlines()[-1]}")
-    return float(json.loads(out.stdout.strip().splitlines()[-1]))
+    ms, mflop = json.loads(out.stdout.strip().splitlines()[-1])
+    return float(ms), float(mflop)
 
 
 def main() -> None:
@@ -91,16 +99,22 @@ def main() -> None:
     args = p.parse_args()
     trees = [parse_tree(spec) for spec in args.trees]
     times: list[list[float]] = [[] for _ in trees]
+    mflops = [0.0 for _ in trees]
     for _ in range(args.rounds):
         for i, (tree, settings) in enumerate(trees):
-            times[i].append(time_updates(tree, settings, args.updates))
+            ms, mflops[i] = time_updates(tree, settings, args.updates)
+            times[i].append(ms)
     medians = [float(np.median(t)) for t in times]
     results = []
-    for spec, t, median in zip(args.trees, times, medians, strict=True):
+    for spec, t, median, mflop in zip(args.trees, times, medians, mflops, strict=True):
         runs = "/".join(f"{x:.2f}" for x in t)
         speed = medians[0] / median
-        print(f"{spec}: update {median:.2f} ms (median of {runs}), {speed:.2f}x the first tree's speed")
-        results.append({"tree": spec, "update_ms": median, "update_ms_runs": t})
+        print(
+            f"{spec}: update {median:.2f} ms (median of {runs}), {speed:.2f}x the first tree's speed; "
+            f"{mflop:.1f} MFLOP per update ({mflop / mflops[0]:.2f}x the first's), "
+            f"{mflop / median:.1f} GFLOP/s"
+        )
+        results.append({"tree": spec, "update_ms": median, "update_ms_runs": t, "update_mflop": mflop})
     if args.out is not None:
         with atomic_write(args.out, "w") as f:
             json.dump(results, f, indent=2)
