@@ -87,7 +87,7 @@ def test_a_crafted_learner_file_runs_no_code(tmp_path: Path) -> None:
     _finished_run(rundir)
     state = json.loads((rundir / "checkpoint/state.json").read_text())
     torch.save({"learner": _RunsCode(tmp_path / "ran")}, rundir / "checkpoint" / state["learner_file"])
-    with pytest.raises(ValueError, match="not a readable learner file"):
+    with pytest.raises(ValueError, match="not a readable learner file .it holds objects other than tensors"):
         Trainer(_config(), rundir, resume=True, progress=False)
     assert not (tmp_path / "ran").exists()
 

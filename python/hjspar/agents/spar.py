@@ -67,7 +67,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
-import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -77,6 +76,7 @@ import torch
 from torch import nn
 
 from hjspar._atomic import atomic_write
+from hjspar._torch_files import load_weights
 from hjspar.agents.base import Decision
 from hjspar.agents.sac import SAC, SACConfig, optimizer_step
 from hjspar.nn.features import FeatureExtractor
@@ -289,10 +289,7 @@ def load_safety_critic(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Reads a file of :func:`save_safety_critic`: ``critic_kind`` (``"dueling"`` in files
     written before the residual critic), ``critic``, ``actor`` (or None), ``actor_kind`` and
     ``info``."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-        raise ValueError(f"{path}: not a readable safety critic file ({err})") from err
+    payload = load_weights(path, "safety critic file")
     if not isinstance(payload, dict) or payload.get("format") != CRITIC_FORMAT:
         raise ValueError(f"{path}: not an hjspar safety critic file (expected format {CRITIC_FORMAT!r})")
     if payload.get("version") != CRITIC_VERSION:

@@ -8,7 +8,6 @@ speed encoder then makes the paper's 40-d feature (``hjspar.nn.networks``).
 from __future__ import annotations
 
 import os
-import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
+from hjspar._torch_files import load_weights
 from hjspar.nn.networks import OBSERVATION_DIM
 from hjspar.nn.vae import CROP_HEIGHT, CROP_WIDTH, VAE
 
@@ -59,10 +59,7 @@ def save_vae(vae: VAE, path: str | os.PathLike[str], info: Mapping[str, Any] | N
 
 def load_vae(path: str | os.PathLike[str], device: torch.device | str = "cpu") -> VAE:
     """Reads a file of :func:`save_vae` (``hjspar-pretrain vae``), in eval mode."""
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-        raise ValueError(f"{path}: not a readable VAE file ({err})") from err
+    payload = load_weights(path, "VAE file")
     if not isinstance(payload, dict) or payload.get("format") != VAE_FORMAT:
         raise ValueError(f"{path}: not an hjspar VAE file (expected format {VAE_FORMAT!r})")
     try:

@@ -26,7 +26,6 @@ import hashlib
 import json
 import math
 import os
-import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import IO, Any
@@ -35,6 +34,7 @@ import numpy as np
 import torch
 
 from hjspar._atomic import atomic_write
+from hjspar._torch_files import load_weights
 
 try:
     import fcntl
@@ -183,10 +183,7 @@ def read_checkpoint(directory: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     for key in ("learner_file", "replay_file"):
         _check_sibling(path, key, data.get(key))
     learner_path = directory / data["learner_file"]
-    try:
-        tensors = torch.load(learner_path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as err:
-        raise ValueError(f"{learner_path}: not a readable learner file ({err})") from err
+    tensors = load_weights(learner_path, "learner file")
     if not isinstance(tensors, dict):
         raise ValueError(f"{learner_path}: holds a {type(tensors).__name__}, expected a dict of tensors")
     return tensors, data
