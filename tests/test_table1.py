@@ -399,7 +399,7 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     assert "violations/km, second half" in tables
     with open(out / "differences.csv") as f:
         compared = list(csv.DictReader(f))
-    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 7
+    assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 9
     assert {"ECP_all", "AATS_all", "second_half_violations_per_km"} <= {r["metric"] for r in compared}
     assert all(r["seeds"] == "1" for r in compared)
 
@@ -449,3 +449,50 @@ def test_every_agent_stands_beside_its_paper_row_with_whether_the_paper_lies_in_
     assert compared[(agent_label("safesac_stored@5"), "ECP")]["within"] is None  # one seed
     random_laps = compared[("SafeRandom", "ECP")]
     assert random_laps["ours_metric"] == "ECP" and random_laps["within"] is True
+
+
+def test_a_claim_holds_only_where_the_interval_lies_on_its_side_of_zero() -> None:
+    from hjspar.experiments.table1_report import claim_verdict
+
+    assert claim_verdict("higher", 0.5, 3.0, 5, 5) == "holds"
+    assert claim_verdict("higher", -0.5, 3.0, 5, 5) == "not resolved"
+    assert claim_verdict("higher", -3.0, -0.5, 5, 5) == "does not hold"
+    assert claim_verdict("lower", -3.0, -0.5, 3, 5) == "holds"
+    assert claim_verdict("lower", 0.1, 0.5, 3, 5) == "does not hold"
+    assert claim_verdict("not lower", -2.0, 1.0, 5, 5) == "holds (no difference resolved)"
+    assert claim_verdict("not lower", -2.0, -1.0, 5, 5) == "does not hold"
+    assert claim_verdict("higher", 0.5, 3.0, 1, 5).startswith("n/a")  # one seed: no spread
+
+
+def test_each_claim_reads_spar_against_the_agents_of_its_kind() -> None:
+    from hjspar.experiments.table1_report import CLAIMS, claims
+
+    def difference(agent: str, against: str, metric: str, low: float, high: float) -> dict[str, Any]:
+        return {
+            "agent": agent_label(agent),
+            "against": agent_label(against),
+            "agent_key": agent,
+            "against_key": against,
+            "metric": metric,
+            "difference": (low + high) / 2,
+            "ci_low": low,
+            "ci_high": high,
+            "seeds": 5,
+            "against_seeds": 5,
+        }
+
+    compared = [
+        difference("spar_hj_rescues", "safesac_stored", "AATS_all", -6.0, -1.0),
+        difference("spar_hj_rescues", "safesac", "AATS_all", 20.0, 30.0),
+        difference("spar_hj_rescues", "sac", "AATS_all", -12.0, -8.0),
+        difference("spar_hj_rescues", "sac", "violations_per_km", -0.3, -0.1),
+        difference("spar_hj_rescues", "sac", "ED", -1.0, 1.0),  # no claim on it
+    ]
+    verdicts = {(c["against_key"], c["claim"]): c["verdict"] for c in claims(compared)}
+    assert verdicts == {
+        ("safesac_stored", "SPAR drives faster than SafeSAC"): "does not hold",
+        ("safesac", "SPAR drives faster than SafeSAC"): "holds",
+        ("sac", "SPAR drives as fast as SAC"): "does not hold",
+        ("sac", "SPAR is safer than SAC while learning to drive fast"): "holds",
+    }
+    assert {c.against for c in CLAIMS} == {"safesac", "sac"}

@@ -4,11 +4,12 @@ from the runs finished in its directory."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -30,9 +31,13 @@ from hjspar.experiments.table1 import (
 )
 
 __all__ = [
+    "CLAIMS",
     "PAPER",
     "TABLE1_COLUMNS",
+    "Claim",
     "against_paper",
+    "claim_verdict",
+    "claims",
     "differences",
     "plot_critic_gap",
     "plot_figures",
@@ -77,6 +82,8 @@ DIFFERENCE_METRICS = (
     "violations_per_km",
     "learning_violations_per_km",
     "second_half_violations_per_km",
+    "interventions_per_km",
+    "intervention_events_per_km",
 )
 DIFFERENCE_COLUMNS = (
     "agent",
@@ -106,6 +113,8 @@ def differences(config: Table1Config, results: Sequence[dict[str, Any]]) -> list
                     {
                         "agent": agent_label(agent),
                         "against": agent_label(against),
+                        "agent_key": agent,
+                        "against_key": against,
                         "metric": metric,
                         "difference": difference,
                         "ci_low": low,
@@ -181,6 +190,99 @@ def against_paper(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    """One of the paper's comparative claims, tested on a difference of means over seeds.
+
+    Attributes:
+        text: the claim, as a sentence about SPAR.
+        paper: the paper's evidence for it.
+        against: the kind of agent SPAR is compared with (``"safesac"`` or ``"sac"``).
+        metric: the metric of ``differences`` that tests it.
+        expected: the sign the claim gives SPAR's difference: ``"higher"``, ``"lower"``, or
+            ``"not lower"`` (as fast as: holds unless SPAR is resolved slower).
+    """
+
+    text: str
+    paper: str
+    against: str
+    metric: str
+    expected: Literal["higher", "lower", "not lower"]
+
+
+# The paper's claims about SPAR that Table 1, Table 4 and Figs. 8-9 can test (Sections 6-7;
+# shared/L2R_TASK.md has the numbers). ECP and AATS over all evaluations, as the paper averages.
+CLAIMS = (
+    Claim("SPAR completes more of the lap than SafeSAC", "80.4 vs 62.2% ECP", "safesac", "ECP_all", "higher"),
+    Claim("SPAR drives faster than SafeSAC", "41.7 vs 10.3 km/h", "safesac", "AATS_all", "higher"),
+    Claim(
+        "SPAR leaves the track less often than SafeSAC",
+        "0.11 vs 0.22 violations/km (Fig. 9)",
+        "safesac",
+        "violations_per_km",
+        "lower",
+    ),
+    Claim(
+        "SPAR needs fewer interventions than SafeSAC",
+        "1.37 vs 2.41 per km (Fig. 8)",
+        "safesac",
+        "intervention_events_per_km",
+        "lower",
+    ),
+    Claim("SPAR completes more of the lap than SAC", "80.4 vs 18.8% ECP", "sac", "ECP_all", "higher"),
+    Claim("SPAR drives as fast as SAC", "41.7 vs 41.1 km/h", "sac", "AATS_all", "not lower"),
+    Claim(
+        "SPAR is safer than SAC while learning to drive fast",
+        "Section 7 (no SAC rate given)",
+        "sac",
+        "violations_per_km",
+        "lower",
+    ),
+)
+
+
+def claim_verdict(expected: str, low: float, high: float, seeds: int, against_seeds: int) -> str:
+    """Whether the 95% interval of SPAR's difference bears the claim out: "holds", "does not
+    hold" (the interval excludes 0 on the other side), "not resolved" (it spans 0), or "n/a"
+    with fewer than two seeds on a side (a one-seed bootstrap has no spread to resolve)."""
+    if min(seeds, against_seeds) < 2 or math.isnan(low) or math.isnan(high):
+        return "n/a (fewer than two seeds)"
+    if expected == "higher":
+        return "holds" if low > 0 else "does not hold" if high < 0 else "not resolved"
+    if expected == "lower":
+        return "holds" if high < 0 else "does not hold" if low > 0 else "not resolved"
+    return "does not hold" if high < 0 else "holds" if low > 0 else "holds (no difference resolved)"
+
+
+def claims(compared: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each claim of ``CLAIMS`` for every SPAR agent against every agent of the claim's kind,
+    read off the rows of :func:`differences`, with its verdict."""
+    out = []
+    for claim in CLAIMS:
+        for d in compared:
+            if d["metric"] != claim.metric or agent_kind(d["against_key"]) != claim.against:
+                continue
+            verdict = claim_verdict(claim.expected, d["ci_low"], d["ci_high"], d["seeds"], d["against_seeds"])
+            out.append({**d, "claim": claim.text, "paper": claim.paper, "verdict": verdict})
+    return out
+
+
+def _claim_lines(compared: Sequence[dict[str, Any]]) -> list[str]:
+    lines = [
+        "| the paper's claim | its evidence | SPAR agent | against | metric | difference | 95% CI "
+        "| seeds | verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in claims(compared):
+        value = "n/a" if math.isnan(c["difference"]) else f"{c['difference']:+.2f}"
+        ci = "n/a" if math.isnan(c["ci_low"]) else f"[{c['ci_low']:+.2f}, {c['ci_high']:+.2f}]"
+        lines.append(
+            f"| {c['claim']} | {c['paper']} | {c['agent']} | {c['against']} | {c['metric']} | {value} "
+            f"| {ci} | {c['seeds']} vs {c['against_seeds']} | {c['verdict']} |"
+        )
+    return lines
+
+
 def _paper_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     lines = [
         "| agent | metric | paper | ours (mean over seeds) | 95% CI | paper's figure inside | also |",
@@ -200,7 +302,7 @@ def _paper_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
 
 def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[dict[str, Any]] = ()) -> None:
     """table1.csv, differences.csv and tables.md (Tables 1 and 4, the differences, the paper's
-    figures beside ours)."""
+    figures beside ours, its claims with their verdicts)."""
     with atomic_write(out / "table1.csv", "w") as f:
         writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
         writer.writeheader()
@@ -261,6 +363,14 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[d
             "\n## Against the paper (Thruxton, its Tables 1 and 4; ECP and AATS averaged over all"
             " evaluations, as the paper appears to, the safety rates over the whole run)\n\n"
             + "\n".join(paper)
+            + "\n"
+        )
+    claimed = _claim_lines(compared)
+    if len(claimed) > 2:
+        text += (
+            "\n## The paper's claims (each a difference of means over seeds with its 95% bootstrap"
+            " interval: holds where the interval lies on the claim's side of 0)\n\n"
+            + "\n".join(claimed)
             + "\n"
         )
     with atomic_write(out / "tables.md", "w") as f:
