@@ -461,7 +461,7 @@ def test_a_claim_holds_only_where_the_interval_lies_on_its_side_of_zero() -> Non
     assert claim_verdict("lower", 0.1, 0.5, 3, 5) == "does not hold"
     assert claim_verdict("not lower", -2.0, 1.0, 5, 5) == "holds (no difference resolved)"
     assert claim_verdict("not lower", -2.0, -1.0, 5, 5) == "does not hold"
-    assert claim_verdict("higher", 0.5, 3.0, 1, 5).startswith("n/a")  # one seed: no spread
+    assert claim_verdict("higher", 0.5, 3.0, 2, 5).startswith("n/a")  # two seeds: no spread to speak of
 
 
 def test_each_claim_reads_spar_against_the_agents_of_its_kind() -> None:

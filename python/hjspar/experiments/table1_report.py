@@ -241,12 +241,16 @@ CLAIMS = (
 )
 
 
+MIN_CLAIM_SEEDS = 3  # the paper's protocol (3 seeds) is the least a verdict is read from
+
+
 def claim_verdict(expected: str, low: float, high: float, seeds: int, against_seeds: int) -> str:
     """Whether the 95% interval of SPAR's difference bears the claim out: "holds", "does not
     hold" (the interval excludes 0 on the other side), "not resolved" (it spans 0), or "n/a"
-    with fewer than two seeds on a side (a one-seed bootstrap has no spread to resolve)."""
-    if min(seeds, against_seeds) < 2 or math.isnan(low) or math.isnan(high):
-        return "n/a (fewer than two seeds)"
+    with fewer than ``MIN_CLAIM_SEEDS`` seeds on a side (resampling one or two seeds gives an
+    interval that only restates them)."""
+    if min(seeds, against_seeds) < MIN_CLAIM_SEEDS or math.isnan(low) or math.isnan(high):
+        return f"n/a (fewer than {MIN_CLAIM_SEEDS} seeds)"
     if expected == "higher":
         return "holds" if low > 0 else "does not hold" if high < 0 else "not resolved"
     if expected == "lower":
