@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from hjspar.cli.experiment import main as experiment_main
@@ -402,6 +403,14 @@ def test_learners_train_and_an_interrupted_run_resumes(tmp_path: Path, oval_valu
     assert [(r["agent"], r["against"]) for r in compared] == [("SPAR, no warm start", "SAC")] * 9
     assert {"ECP_all", "AATS_all", "second_half_violations_per_km"} <= {r["metric"] for r in compared}
     assert all(r["seeds"] == "1" for r in compared)
+    assert "## Over training" in tables and "| 0-50k |" in tables
+    from hjspar.experiments.table1_report import learning_windows
+
+    windows = [w for w in learning_windows(config, out, window=200) if w["agent"] == "SAC"]
+    with open(Job("sac", 0).directory(out) / "eval.csv") as f:
+        ecp = [float(r["ECP"]) for r in csv.DictReader(f)]  # at steps 100, 200, 300
+    assert [w["window"] for w in windows] == [(0, 200), (200, 400)]
+    assert windows[0]["ECP_mean"] == pytest.approx(np.mean(ecp[:2])) and windows[1]["ECP_mean"] == ecp[2]
 
 
 def test_violations_per_km_after_a_step_count_the_episodes_that_ended_after_it() -> None:

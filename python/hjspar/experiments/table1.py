@@ -563,7 +563,7 @@ def run_table1(
         results = _run_jobs(config, out, jobs, workers, ray_address, progress)
     finished = [results[j] for j in jobs]
     rows = report.summarise(config, finished)
-    report.write_tables(rows, out, report.differences(config, finished))
+    report.write_tables(rows, out, report.differences(config, finished), report.learning_windows(config, out))
     report.plot_figures(config, out)
     return rows
 

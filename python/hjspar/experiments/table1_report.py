@@ -39,6 +39,7 @@ __all__ = [
     "claim_verdict",
     "claims",
     "differences",
+    "learning_windows",
     "plot_critic_gap",
     "plot_figures",
     "summarise",
@@ -304,9 +305,54 @@ def _paper_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[dict[str, Any]] = ()) -> None:
+def learning_windows(config: Table1Config, out: Path, window: int = 50_000) -> list[dict[str, Any]]:
+    """Fig. 4 in numbers: per learner and ``window`` of training steps, the evaluations' ECP and
+    AATS averaged within each finished seed, then mean and std over seeds (``ECP_mean``, ...).
+    The paper reads its curves this way ("the speed of the SPAR agent starts to decrease after
+    50K steps")."""
+    rows = []
+    for agent in config.agents:
+        if agent_preset(agent) is None:
+            continue
+        ecp, aats = (_learner_curves(out, agent, config.seeds, key) for key in ("ECP", "AATS"))
+        if ecp is None or aats is None:
+            continue
+        for start in range(0, config.steps, window):
+            row: dict[str, Any] = {"agent": agent_label(agent), "window": (start, start + window)}
+            for key, (steps, values) in (("ECP", ecp), ("AATS", aats)):
+                inside = (steps > start) & (steps <= start + window)
+                per_seed = values[:, inside].mean(axis=1) if inside.any() else np.array([])
+                row[f"{key}_mean"] = float(per_seed.mean()) if per_seed.size else math.nan
+                row[f"{key}_std"] = float(per_seed.std()) if per_seed.size else math.nan
+            row["seeds"] = len(ecp[1])
+            rows.append(row)
+    return rows
+
+
+def _window_lines(windows: Sequence[dict[str, Any]]) -> list[str]:
+    spans = list(dict.fromkeys(w["window"] for w in windows))
+    header = " | ".join(f"{lo // 1000}-{hi // 1000}k" for lo, hi in spans)
+    lines = [f"| agent | seeds | {header} |", "|---|---|" + "---|" * len(spans)]
+    for agent in dict.fromkeys(w["agent"] for w in windows):
+        mine = {w["window"]: w for w in windows if w["agent"] == agent}
+        cells = []
+        for span in spans:
+            w = mine.get(span)
+            shown = w is not None and not math.isnan(w["ECP_mean"])
+            cells.append(f"{w['ECP_mean']:.1f}% / {w['AATS_mean']:.1f}" if w is not None and shown else "n/a")
+        seeds = next(iter(mine.values()))["seeds"]
+        lines.append(f"| {agent} | {seeds} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def write_tables(
+    rows: Sequence[dict[str, Any]],
+    out: Path,
+    compared: Sequence[dict[str, Any]] = (),
+    windows: Sequence[dict[str, Any]] = (),
+) -> None:
     """table1.csv, differences.csv and tables.md (Tables 1 and 4, the differences, the paper's
-    figures beside ours, its claims with their verdicts)."""
+    figures beside ours, its claims with their verdicts, ECP and AATS over training)."""
     with atomic_write(out / "table1.csv", "w") as f:
         writer = csv.DictWriter(f, fieldnames=TABLE1_COLUMNS, extrasaction="ignore")
         writer.writeheader()
@@ -376,6 +422,11 @@ def write_tables(rows: Sequence[dict[str, Any]], out: Path, compared: Sequence[d
             " interval: holds where the interval lies on the claim's side of 0)\n\n"
             + "\n".join(claimed)
             + "\n"
+        )
+    if windows:
+        text += (
+            "\n## Over training (Fig. 4 in numbers: each window's evaluations, ECP and AATS in km/h,"
+            " the mean of the seeds' means)\n\n" + "\n".join(_window_lines(windows)) + "\n"
         )
     with atomic_write(out / "tables.md", "w") as f:
         f.write(text)
