@@ -335,11 +335,11 @@ def _window_lines(windows: Sequence[dict[str, Any]]) -> list[str]:
     lines = [f"| agent | seeds | {header} |", "|---|---|" + "---|" * len(spans)]
     for agent in dict.fromkeys(w["agent"] for w in windows):
         mine = {w["window"]: w for w in windows if w["agent"] == agent}
-        cells = []
-        for span in spans:
-            w = mine.get(span)
-            shown = w is not None and not math.isnan(w["ECP_mean"])
-            cells.append(f"{w['ECP_mean']:.1f}% / {w['AATS_mean']:.1f}" if w is not None and shown else "n/a")
+        empty = {"ECP_mean": math.nan, "AATS_mean": math.nan}
+        cells = [
+            "n/a" if math.isnan(w["ECP_mean"]) else f"{w['ECP_mean']:.1f}% / {w['AATS_mean']:.1f}"
+            for w in (mine.get(span, empty) for span in spans)
+        ]
         seeds = next(iter(mine.values()))["seeds"]
         lines.append(f"| {agent} | {seeds} | " + " | ".join(cells) + " |")
     return lines
