@@ -60,6 +60,26 @@ def test_the_cost_critic_learns_a_known_cost() -> None:
     assert _qc(agent, held_out).mean() == pytest.approx(2.0, abs=0.3)
 
 
+@pytest.mark.parametrize(("next_qc", "bounded"), [(-10.0, 0.0), (1000.0, 2.0)])
+def test_a_bounded_cost_target_stays_in_the_range_of_a_cost_sum(next_qc: float, bounded: float) -> None:
+    """Q'_C read as ``next_qc`` everywhere, cost 0, done 0, gamma_C 0.5: the unclipped target is
+    0.5 ``next_qc``; the bounded one is clipped to [0, 1 / (1 - 0.5)] = [0, 2]."""
+    batch = _buffer(lambda obs, action: 0.0, done=False, size=64).sample(64)
+    targets = {}
+    for clip in (False, True):
+        torch.manual_seed(0)
+        agent = SACLag(SACLagConfig(cost_gamma=0.5, bounded_cost_target=clip))
+        with torch.no_grad():
+            for net in (agent.cost_critic, agent.cost_critic_target):
+                net.regressor[-1].weight.zero_()
+                net.regressor[-1].bias.fill_(next_qc)
+        loss, _ = agent.cost_critic_loss(batch)
+        # Q_C reads next_qc too, and y lies between it and 0: loss = (next_qc - y)^2
+        targets[clip] = next_qc - np.sign(next_qc) * loss.item() ** 0.5
+    assert targets[False] == pytest.approx(0.5 * next_qc, rel=1e-4)
+    assert targets[True] == pytest.approx(bounded, abs=1e-3)
+
+
 def test_lambda_rises_above_the_limit_and_falls_to_zero_below() -> None:
     agent = SACLag(SACLagConfig(cost_limit=25.0))
     limit = cost_threshold(25.0, 0.99)
@@ -142,6 +162,10 @@ def test_config_validation_preset_and_cli(tmp_path: Path, capsys: pytest.Capture
     config = preset("saclag", steps=1000)
     assert config.agent == "saclag" and config.penalty is None and config.random_steps == 2000
     assert config.saclag.cost_limit == 25.0 and TrainConfig.from_dict(config.to_dict()) == config
+    binding = preset("saclag_binding")
+    assert binding.saclag.cost_limit == 2.5 and binding.saclag.threshold == pytest.approx(0.25)
+    assert binding.saclag.bounded_cost_target and not config.saclag.bounded_cost_target
+    assert TrainConfig.from_dict(binding.to_dict()) == binding
     args = train_cli.build_parser().parse_args(["--agent", "saclag", "--cost-limit", "10", "-o", "x"])
     assert train_cli.config_from_args(args).saclag.cost_limit == 10.0
     assert train_cli.main(["--agent", "sac", "--cost-limit", "5", "-o", str(tmp_path / "run")]) == 2

@@ -42,6 +42,15 @@ the default allows 2.5 s in every 100 s with a corner off the track (``--cost-li
 On Thruxton this default did not bind (``results/paper_scale_robust/``, seed 0, 250k steps: lambda
 0 throughout, Q_C below d at every logged step but one): two corners off end the episode, so Q_C
 counts the few cost steps before a crash, and a budget that binds here is well below 25.
+
+Seed 1 of that campaign also showed Q_C leave the range a discounted cost can have: between 110k
+and 150k steps its minibatch mean fell to -4.8 (loss up to 1,100) before it recovered, though
+every cost is 0 or 1. A bootstrapped target can carry a negative extrapolation of Q'_C from state
+to state; with lambda > 0 the actor would then seek the states Q_C wrongly prices below zero.
+``bounded_cost_target`` clips y_C to [0, 1 / (1 - gamma_C)], the range of every discounted sum of
+costs in [0, 1] (off by default: OmniSafe and FSRL do not clip). The ``saclag_binding`` preset
+(``hjspar.training.config``) sets it with a budget of 2.5 per 1,000 steps, d = 0.25: the campaign's
+late-training Q_C means were 0.8-1.0 (seed 0) and 0.3-0.4 (seed 1), so this budget binds.
 """
 
 from __future__ import annotations
@@ -81,6 +90,8 @@ class SACLagConfig:
         lambda_init: lambda's initial value (OmniSafe: 0.001).
         lambda_lr: Adam learning rate of lambda (OmniSafe's SAC-Lag: 0.001).
         cost_lr: Adam learning rate of the cost critic; None: SAC's ``lr``.
+        bounded_cost_target: clip y_C to [0, 1 / (1 - gamma_C)], where every discounted sum of
+            costs in [0, 1] lies (False: OmniSafe's unclipped target).
     """
 
     sac: SACConfig = dataclasses.field(default_factory=SACConfig)
@@ -89,6 +100,7 @@ class SACLagConfig:
     lambda_init: float = 0.001
     lambda_lr: float = 1e-3
     cost_lr: float | None = None
+    bounded_cost_target: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.sac, Mapping):
@@ -135,11 +147,14 @@ class SACLag(SAC):
     # --- learning -------------------------------------------------------------------------------
 
     def cost_critic_loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """Squared error of Q_C(x, u) against y_C = c + gamma_C (1 - done) Q'_C(x', u'), u' ~ pi(x')."""
+        """Squared error of Q_C(x, u) against y_C = c + gamma_C (1 - done) Q'_C(x', u'), u' ~ pi(x')
+        (clipped to [0, 1 / (1 - gamma_C)] with ``bounded_cost_target``)."""
         with torch.no_grad():
             next_action, _ = self.actor(batch.next_obs, with_log_prob=False)
             next_qc = self.cost_critic_target(batch.next_obs, next_action)
             target = batch.cost + self.lag_config.cost_gamma * (1.0 - batch.done) * next_qc
+            if self.lag_config.bounded_cost_target:
+                target = target.clamp(0.0, 1.0 / (1.0 - self.lag_config.cost_gamma))
         qc = self.cost_critic(batch.obs, batch.action)
         loss = ((qc - target) ** 2).mean()
         return loss, {"cost_critic_loss": loss, "qc_values": qc.mean()}

@@ -148,7 +148,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
             config.margin = args.margin
     if args.cost_limit is not None:
         if config.agent != "saclag":
-            raise ValueError("--cost-limit: only SAC-Lagrangian (--agent saclag) has a cost limit")
+            raise ValueError(
+                "--cost-limit: only SAC-Lagrangian (--agent saclag, --preset saclag_binding) has a cost limit"
+            )
         config.saclag = dataclasses.replace(config.saclag, cost_limit=args.cost_limit)
     for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule"):
         if getattr(args, key) is not None:

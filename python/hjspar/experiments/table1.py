@@ -75,6 +75,7 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_hj_rescues": ("SPAR, pi_S trained on the HJ rescues until step 25k", "spar_hj_rescues"),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
+    "saclag_binding": ("SAC-Lagrangian, 2.5 cost per 1,000 steps, bounded Q_C target", "saclag_binding"),
 }
 LEARNERS = tuple(k for k, (_, p) in AGENTS.items() if p is not None)
 # agents whose safety test has a margin eps, which a key ``<agent>@<eps>`` sets for that agent alone

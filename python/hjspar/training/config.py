@@ -24,6 +24,8 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
   env's per-step cost and a multiplier keeping it under 25 per 1,000 steps; no shield, no penalty.
+- ``saclag_binding``: SAC-Lagrangian with a budget that binds on Thruxton (2.5 per 1,000 steps)
+  and its cost target clipped to the range of a discounted cost sum.
 """
 
 from __future__ import annotations
@@ -244,6 +246,11 @@ PRESETS: dict[str, dict[str, Any]] = {
         "spar": SPARConfig(safety_critic="residual"),
     },
     "saclag": {"agent": "saclag", "penalty": None},
+    "saclag_binding": {
+        "agent": "saclag",
+        "penalty": None,
+        "saclag": SACLagConfig(cost_limit=2.5, bounded_cost_target=True),
+    },
 }
 
 
