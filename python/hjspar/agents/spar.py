@@ -387,7 +387,8 @@ class SPAR:
 
     # --- acting ---------------------------------------------------------------------------------
 
-    def _safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+    def safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        """pi_S(x) for a batch of observations: its mean action, or a sample (squashed Gaussian)."""
         if self.config.safety_actor == "deterministic":
             return self.safety_actor(x)
         return self.safety_actor(x, deterministic=deterministic, with_log_prob=False)[0]
@@ -403,7 +404,7 @@ class SPAR:
         """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector, at pi_S's mean action: the
         learned V_S and the safe action (``l``: l(x), for the residual critic)."""
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
-        safe = self._safety_action(x, deterministic=True)
+        safe = self.safety_action(x, deterministic=True)
         return float(self.safety_q(self.safety_critic, x, safe, self._l(l))[0]), safe[0].cpu().numpy()
 
     def hj_safe_control(self, state: np.ndarray | None) -> tuple[float, np.ndarray]:
@@ -460,7 +461,7 @@ class SPAR:
             return Decision(np.asarray(action, dtype=np.float32), False, value)
         if self.config.sample_safety_action and not deterministic:
             x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
-            safe = self._safety_action(x, deterministic=False)[0].cpu().numpy()
+            safe = self.safety_action(x, deterministic=False)[0].cpu().numpy()
         return Decision(self.anti_stall.apply(safe, float(obs[-1])), True, value)
 
     def act_features(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from hjspar._atomic import atomic_write, check_writable_dir
-from hjspar.cli import experiment_table1
+from hjspar.cli import experiment_safety_policy, experiment_table1
 from hjspar.cli._common import USAGE_ERRORS, report_error
 from hjspar.experiments.provenance import git_commit, provenance
 
@@ -210,6 +210,12 @@ SUBCOMMANDS: tuple[Subcommand, ...] = (
         "Tables 1 and 4, Figs. 4, 8, 9: Random, SafeRandom, SAC, SafeSAC, SPAR, the classical driver",
         experiment_table1.add_arguments,
         experiment_table1.run,
+    ),
+    Subcommand(
+        "safety-policy",
+        "what a SPAR run's safety policy does: its spread and what it maximises, from a checkpoint",
+        experiment_safety_policy.add_arguments,
+        experiment_safety_policy.run,
     ),
 )
 

@@ -14,14 +14,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 from hjspar._atomic import check_writable_dir
 from hjspar.cli._common import USAGE_ERRORS, report_error
-from hjspar.training.config import AGENTS, PRESETS, TrainConfig, preset
+from hjspar.training.config import AGENTS, PRESETS, TrainConfig, preset, read_run_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,10 +175,7 @@ def _saved_config(rundir: Path) -> TrainConfig:
     path = rundir / "config.json"
     if not path.exists():
         raise ValueError(f"{rundir}: no run to resume (expected {path})")
-    try:
-        return TrainConfig.from_dict(json.loads(path.read_text()))
-    except (ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{path}: not a valid run configuration ({err})") from err
+    return read_run_config(path)
 
 
 def main(argv: list[str] | None = None) -> int:

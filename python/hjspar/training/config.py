@@ -31,8 +31,11 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, Literal
 
 from hjspar.agents.sac import SACConfig
@@ -42,7 +45,7 @@ from hjspar.agents.spar import SPARConfig
 AgentName = Literal["sac", "safesac", "spar", "saclag"]
 AGENTS = ("sac", "safesac", "spar", "saclag")
 
-__all__ = ["AGENTS", "PRESETS", "PenaltyConfig", "TrainConfig", "preset"]
+__all__ = ["AGENTS", "PRESETS", "PenaltyConfig", "TrainConfig", "preset", "read_run_config"]
 
 
 @dataclasses.dataclass
@@ -192,6 +195,14 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
         return cls(**dict(data))
+
+
+def read_run_config(path: str | os.PathLike[str]) -> TrainConfig:
+    """The configuration a run saved (its ``config.json``), or a ValueError naming the file."""
+    try:
+        return TrainConfig.from_dict(json.loads(Path(path).read_text()))
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: not a valid run configuration ({err})") from err
 
 
 PRESETS: dict[str, dict[str, Any]] = {
