@@ -634,3 +634,44 @@ def test_rescue_states_follow_the_ring_buffer_as_it_overwrites_rows(tmp_path: Pa
         _assert_rescues_sampled_as_a_fresh_scan(buffer)
     reloaded = ReplayBuffer.load(buffer.save(tmp_path / "replay.npz"), seed=3)
     _assert_rescues_sampled_as_a_fresh_scan(reloaded)
+
+
+@pytest.mark.parametrize(("alpha", "concentrated"), [(0.2, False), (0.01, True)])
+def test_the_entropy_weight_decides_whether_pi_s_follows_a_small_advantage(
+    alpha: float, concentrated: bool
+) -> None:
+    """A_S(x, u) = -0.2 (steer - 0.5)^2 spans 0.45 m over the action square, as the 250k runs'
+    A_S did: with the release's weight 0.2 pi_S stays near uniform (std about 0.5 and more), with
+    0.01 it concentrates near steer 0.5."""
+    from hjspar.training.diagnostics import safety_policy_spread
+
+    torch.manual_seed(0)
+    spar = SPAR(SPARConfig(safety_alpha=alpha))
+    spar.safety_objective = lambda obs, action: -0.2 * (action[:, 0] - 0.5) ** 2  # type: ignore[method-assign]
+    batch = _batch(size=128)
+    for _ in range(400):
+        optimizer_step(
+            [spar.safety_actor_optimizer], spar.safety_actor_loss(batch), spar.safety_actor_flat.tensors
+        )
+    stats = safety_policy_spread(spar, batch.obs.numpy())
+    if concentrated:
+        assert stats["std_steer"] < 0.25 and abs(stats["mean_steer"] - 0.5) < 0.15
+    else:
+        assert stats["std_steer"] > 0.45
+
+
+def test_the_low_entropy_presets_cli_flag_and_table1_keys() -> None:
+    from hjspar.cli.train import build_parser, config_from_args
+    from hjspar.experiments.table1 import agent_preset
+    from hjspar.training.config import preset
+
+    inputs = {"critic": "c.pt", "value": "v.hjv"}
+    assert preset("spar", **inputs).spar.safety_alpha == 0.2  # the release's
+    low, rescues = (preset(name, **inputs) for name in ("spar_low_entropy", "spar_hj_rescues_low_entropy"))
+    assert low.spar.safety_alpha == rescues.spar.safety_alpha == 0.01
+    assert rescues.spar.hj_handover_steps == preset("spar_hj_rescues", **inputs).spar.hj_handover_steps
+    assert rescues.spar.hj_handover_steps == 25_000 and rescues.spar.rescue_batch == 256
+    argv = ["--agent", "spar", "--critic", "c.pt", "--safety-alpha", "0.05", "-o", "run"]
+    args = build_parser().parse_args(argv)
+    assert config_from_args(args).spar.safety_alpha == 0.05
+    assert agent_preset("spar_hj_rescues_low_entropy@4.5") == "spar_hj_rescues_low_entropy"

@@ -57,6 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
         "Q_S = l(x) + R(x, u) (--critic from hjspar-pretrain critic --safety-critic residual)",
     )
     p.add_argument(
+        "--safety-alpha",
+        type=float,
+        help="SPAR: the squashed-Gaussian pi_S's fixed entropy weight (default 0.2, the release's)",
+    )
+    p.add_argument(
         "--hj-fallback",
         type=float,
         metavar="EPS",
@@ -151,7 +156,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                 "--cost-limit: only SAC-Lagrangian (--agent saclag, --preset saclag_binding) has a cost limit"
             )
         config.saclag = dataclasses.replace(config.saclag, cost_limit=args.cost_limit)
-    for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule"):
+    for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule", "safety_alpha"):
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
     if args.hj_fallback is not None and args.hj_shield is not None and args.hj_fallback != args.hj_shield:

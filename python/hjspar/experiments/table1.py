@@ -73,6 +73,11 @@ AGENTS: dict[str, tuple[str, str | None]] = {
     "spar_hj_shield": ("SPAR inside the HJ shield", "spar_hj_shield"),
     "spar_hj_handover": ("SPAR, HJ shield until step 25k", "spar_hj_handover"),
     "spar_hj_rescues": ("SPAR, pi_S trained on the HJ rescues until step 25k", "spar_hj_rescues"),
+    "spar_low_entropy": ("SPAR, pi_S entropy weight 0.01", "spar_low_entropy"),
+    "spar_hj_rescues_low_entropy": (
+        "SPAR, pi_S trained on the HJ rescues until step 25k, entropy weight 0.01",
+        "spar_hj_rescues_low_entropy",
+    ),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
     "saclag_binding": ("SAC-Lagrangian, 2.5 cost per 1,000 steps, bounded Q_C target", "saclag_binding"),

@@ -20,6 +20,8 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_hj_fallback``, ``spar_hj_shield``, ``spar_hj_handover``: hjspar's variants consulting
   the static HJ value (``hjspar.agents.spar``).
 - ``spar_hj_rescues``: the handover with pi_S trained on the HJ shield's rescues before it acts.
+- ``spar_low_entropy``, ``spar_hj_rescues_low_entropy``: ``spar`` and ``spar_hj_rescues`` with
+  pi_S's entropy weight 0.01 instead of the release's 0.2, small against the range of A_S.
 - ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
@@ -205,6 +207,10 @@ def read_run_config(path: str | os.PathLike[str]) -> TrainConfig:
         raise ValueError(f"{path}: not a valid run configuration ({err})") from err
 
 
+# pi_S's entropy weight fitted to Q_S's scale: A_S spans 0.06-0.43 m over the action square in the
+# 250k runs, so the release's 0.2 leaves pi_S near uniform (results/paper_scale_paper/README.md)
+LOW_SAFETY_ALPHA = 0.01
+
 PRESETS: dict[str, dict[str, Any]] = {
     "sac": {"agent": "sac", "penalty": None},
     "safesac": {"agent": "safesac", "margin": 4.2, "penalty": SAFESAC_PENALTY},
@@ -250,6 +256,16 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256),
+    },
+    "spar_low_entropy": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(safety_alpha=LOW_SAFETY_ALPHA),
+    },
+    "spar_hj_rescues_low_entropy": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256, safety_alpha=LOW_SAFETY_ALPHA),
     },
     "spar_residual": {
         "agent": "spar",
