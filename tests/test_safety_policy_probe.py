@@ -82,6 +82,23 @@ def test_the_command_reads_a_spar_runs_checkpoint_and_refuses_others(
     assert rows and all("| 300 |" in row for row in rows)  # the checkpoint's step
     assert {row.split(" | ")[3] for row in rows} <= {"pi_S", "learner"}
 
+    from hjspar.nn.features import save_vae
+    from hjspar.nn.vae import VAE
+
+    save_vae(VAE(), tmp_path / "vae.pt")
+    laps = ["--laps", "--vae", str(tmp_path / "vae.pt"), "--refit-alpha", "0.01", "--refit-updates", "3"]
+    argv = ["safety-policy", str(tmp_path / "spar"), *laps, "--eval-max-steps", "30"]
+    assert experiment_cli.main(argv) == 0
+    out = capsys.readouterr().out
+    lap_rows = [line for line in out.splitlines() if " | start line | " in line or " | s = " in line]
+    assert len(lap_rows) == 12  # three safety actions from four start points
+    for action in ("pi_S mean", "argmax A_S on a 9x9 grid", "pi_S refit, alpha 0.01"):
+        assert sum(f" | {action} | " in row for row in lap_rows) == 4
+    assert experiment_cli.main(["safety-policy", str(tmp_path / "spar"), "--laps"]) == 2
+    assert "names no VAE file; give --vae" in capsys.readouterr().err
+    assert experiment_cli.main(["safety-policy", str(tmp_path / "spar"), "--refit-alpha", "-1"]) == 2
+    assert "--refit-alpha" in capsys.readouterr().err
+
     _short_run(tmp_path / "sac", "sac")
     assert experiment_cli.main(["safety-policy", str(tmp_path / "sac")]) == 2
     err = capsys.readouterr().err.strip()

@@ -4,21 +4,35 @@ its checkpoint (``hjspar.training.diagnostics.safety_policy_spread``).
 For each run: on the last ``--last`` transitions of its replay buffer, split into the states where
 the safety policy acted and the others, pi_S's spread, its mean action, how much the objective it
 maximises varies over the action square, and Q_S at its action. One markdown table on stdout.
+
+``--laps`` then drives evaluation laps (deterministic, from the start line and from the three
+start points of the runs' final laps) with the run's networks and three safety actions in turn:
+pi_S's mean (as trained), the argmax of the learned A_S (R) over a 9 x 9 action grid (does the
+critic know a safe action where pi_S does not pick it?), and, with ``--refit-alpha A``, pi_S
+refit for ``--refit-updates`` steps of its own loss with entropy weight A against the frozen
+critic on the run's replay (does a smaller weight recover what the critic knows?).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from hjspar.agents.sac import optimizer_step
 from hjspar.agents.spar import SPAR
+from hjspar.experiments.evaluation import evaluation_lap
+from hjspar.nn.features import FeatureExtractor, load_vae
 from hjspar.training.checkpoint import read_checkpoint
 from hjspar.training.config import read_run_config
 from hjspar.training.diagnostics import UNIFORM_ACTION_STD, safety_policy_spread
 from hjspar.training.replay import ReplayBuffer
+from hjspar.training.trainer import make_env
 
 COLUMNS = (
     "run",
@@ -43,6 +57,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--last", type=int, default=25_000, help="the replay's most recent rows (default 25000)")
     p.add_argument("--states", type=int, default=500, help="states sampled per driver (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of the state sample and pi_S's draws")
+    p.add_argument("--laps", action="store_true", help="also drive laps with each safety action (minutes)")
+    p.add_argument("--vae", type=Path, help="the runs' VAE file, where their config's path is not here")
+    p.add_argument("--refit-alpha", type=float, help="--laps: also pi_S refit with this entropy weight")
+    p.add_argument("--refit-updates", type=int, default=3000, help="updates of the refit (default 3000)")
+    p.add_argument("--eval-max-steps", type=int, default=20_000, help="a lap's step limit (default 20000)")
 
 
 def load_spar_run(rundir: Path) -> tuple[SPAR, ReplayBuffer, int]:
@@ -108,17 +127,111 @@ def probe_rows(rundir: Path, last: int, states: int, seed: int) -> list[dict[str
     return table
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.last < 1 or args.states < 1:
-        raise ValueError("--last and --states: expected positive counts")
-    rows = [row for rundir in args.runs for row in probe_rows(rundir, args.last, args.states, args.seed)]
-    print("| " + " | ".join(COLUMNS) + " |")
-    print("|" + "---|" * len(COLUMNS))
+LAP_COLUMNS = ("run", "safety action", "start", "ECP (%)", "AATS (km/h)", "distance (m)", "pi_S steps", "end")
+
+
+def grid_argmax(learner: SPAR, grid_points: int = 9) -> Callable[[torch.Tensor, bool], torch.Tensor]:
+    """A safety action that is the argmax of what pi_S maximises over an action grid."""
+    axis = torch.linspace(-1.0, 1.0, grid_points, device=learner.device)
+    grid = torch.cartesian_prod(axis, axis)
+
+    def act(x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        with torch.no_grad():
+            objective = torch.stack([learner.safety_objective(x, u.expand(len(x), 2)) for u in grid], 1)
+        return grid[objective.argmax(1)]
+
+    return act
+
+
+@contextlib.contextmanager
+def safety_action_replaced(
+    learner: SPAR, action: Callable[[torch.Tensor, bool], torch.Tensor] | None
+) -> Iterator[None]:
+    """``learner`` choosing its safety action by ``action`` inside the block (None: pi_S)."""
+    if action is None:
+        yield
+        return
+    learner.safety_action = action  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        del learner.safety_action
+
+
+def refit_safety_actor(learner: SPAR, buffer: ReplayBuffer, alpha: float, updates: int, batch: int) -> None:
+    """pi_S's own loss with entropy weight ``alpha``, stepped ``updates`` times on replay
+    minibatches (its rescue states too, as in training) against the frozen critic."""
+    learner.config = dataclasses.replace(learner.config, safety_alpha=alpha)
+    for _ in range(updates):
+        minibatch = buffer.sample(batch, rescue_states=learner.config.rescue_batch)
+        loss = learner.safety_actor_loss(minibatch)
+        optimizer_step([learner.safety_actor_optimizer], loss, inputs=learner.safety_actor_flat.tensors)
+
+
+def lap_rows(rundir: Path, args: argparse.Namespace) -> list[dict[str, object]]:
+    """Evaluation laps from four start points with each safety action in turn."""
+    config = read_run_config(rundir / "config.json")
+    learner, buffer, _ = load_spar_run(rundir)
+    vae = args.vae or config.vae
+    if vae is None:
+        raise ValueError(f"{rundir / 'config.json'}: the run names no VAE file; give --vae")
+    learner.features = learner.performance.features = FeatureExtractor(load_vae(vae), learner.device)
+    env = make_env(dataclasses.replace(config, eval_max_steps=args.eval_max_steps), "eval")
+    length = env.unwrapped.track_length
+    starts = [None, *(k * length / 4 for k in (1, 2, 3))]  # the start line, then final_laps' points
+    actions: list[tuple[str, Callable[[torch.Tensor, bool], torch.Tensor] | None]] = [
+        ("pi_S mean", None),
+        ("argmax A_S on a 9x9 grid", grid_argmax(learner)),
+    ]
+    if args.refit_alpha is not None:
+        actions.append((f"pi_S refit, alpha {args.refit_alpha:g}", None))
+    rows = []
+    for name, action in actions:
+        if name.startswith("pi_S refit"):
+            torch.manual_seed(args.seed)
+            refit_safety_actor(learner, buffer, args.refit_alpha, args.refit_updates, config.sac.batch_size)
+        with safety_action_replaced(learner, action):
+            for start in starts:
+                lap = evaluation_lap(
+                    env, learner, config.seed, options=None if start is None else {"s": start}
+                )
+                assert lap is not None  # no should_stop
+                rows.append(
+                    {
+                        "run": str(rundir),
+                        "safety action": name,
+                        "start": "start line" if start is None else f"s = {start:.0f} m",
+                        "ECP (%)": f"{lap['ECP']:.1f}",
+                        "AATS (km/h)": f"{lap['AATS']:.1f}",
+                        "distance (m)": f"{lap['distance_m']:.0f}",
+                        "pi_S steps": f"{lap['interventions']} of {lap['steps']}",
+                        "end": lap["termination"],
+                    }
+                )
+    env.close()
+    return rows
+
+
+def _print_table(columns: tuple[str, ...], rows: list[dict[str, object]]) -> None:
+    print("| " + " | ".join(columns) + " |")
+    print("|" + "---|" * len(columns))
     for row in rows:
-        print("| " + " | ".join(str(row[c]) for c in COLUMNS) + " |")
+        print("| " + " | ".join(str(row[c]) for c in columns) + " |")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.last < 1 or args.states < 1 or args.refit_updates < 1 or args.eval_max_steps < 1:
+        raise ValueError("--last, --states, --refit-updates and --eval-max-steps: expected positive counts")
+    if args.refit_alpha is not None and not (np.isfinite(args.refit_alpha) and args.refit_alpha >= 0):
+        raise ValueError(f"--refit-alpha: expected an entropy weight >= 0, got {args.refit_alpha}")
+    rows = [row for rundir in args.runs for row in probe_rows(rundir, args.last, args.states, args.seed)]
+    _print_table(COLUMNS, rows)
     print(
         f"\nstd: of 32 draws of pi_S per state ({UNIFORM_ACTION_STD:.3f} for a uniform policy); mean: "
         "pi_S's mean action, the one an intervention applies; objective: A_S (R for the residual "
         "critic) over a 9 x 9 grid of the action square; gap: at the mean action minus the grid's best"
     )
+    if args.laps:
+        print()
+        _print_table(LAP_COLUMNS, [row for rundir in args.runs for row in lap_rows(rundir, args)])
     return 0
