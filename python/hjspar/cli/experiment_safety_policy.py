@@ -30,7 +30,12 @@ from hjspar.experiments.evaluation import evaluation_lap
 from hjspar.nn.features import FeatureExtractor, load_vae
 from hjspar.training.checkpoint import read_checkpoint
 from hjspar.training.config import read_run_config
-from hjspar.training.diagnostics import UNIFORM_ACTION_STD, safety_policy_spread
+from hjspar.training.diagnostics import (
+    UNIFORM_ACTION_STD,
+    action_grid,
+    objective_on_grid,
+    safety_policy_spread,
+)
 from hjspar.training.replay import ReplayBuffer
 from hjspar.training.trainer import make_env
 
@@ -132,13 +137,11 @@ LAP_COLUMNS = ("run", "safety action", "start", "ECP (%)", "AATS (km/h)", "dista
 
 def grid_argmax(learner: SPAR, grid_points: int = 9) -> Callable[[torch.Tensor, bool], torch.Tensor]:
     """A safety action that is the argmax of what pi_S maximises over an action grid."""
-    axis = torch.linspace(-1.0, 1.0, grid_points, device=learner.device)
-    grid = torch.cartesian_prod(axis, axis)
+    grid = action_grid(grid_points, learner.device)
 
     def act(x: torch.Tensor, deterministic: bool) -> torch.Tensor:
         with torch.no_grad():
-            objective = torch.stack([learner.safety_objective(x, u.expand(len(x), 2)) for u in grid], 1)
-        return grid[objective.argmax(1)]
+            return grid[objective_on_grid(learner, x, grid).argmax(1)]
 
     return act
 
