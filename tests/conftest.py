@@ -11,11 +11,35 @@ import hjspar
 from hjspar import tracks
 from hjspar.segments import SolveParams
 from hjspar.track_solve import make_plan, solve_track
+from hjspar.training import TrainConfig, preset
 
 # A small, fast circuit solve: slow top speed (short stopping distance), 1 m cells.
 SMALL = SolveParams(
     preset="test", cell_size=1.0, speed_max=16.0, speed_nodes=5, heading_nodes=16, core_length=60.0
 )
+
+
+def tiny_oval_config(agent: str, steps: int, batch_size: int = 64, **fields: object) -> TrainConfig:
+    """A preset trained a few hundred steps on the oval in this process (no env worker): 100
+    random and warm-up steps, episodes of 150 steps, no evaluation or checkpoint before the end
+    (``fields`` override any of them)."""
+    defaults: dict[str, object] = dict(
+        track="oval",
+        steps=steps,
+        warmup_steps=100,
+        random_steps=100,
+        eval_interval=10 * steps,
+        eval_max_steps=100,
+        log_interval=100,
+        checkpoint_interval=10 * steps,
+        max_episode_steps=150,
+        device="cpu",
+        overlap_env_step=False,
+        buffer_size=2 * steps,
+    )
+    config = preset(agent, **(defaults | fields))
+    config.sac.batch_size = batch_size
+    return config
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import tiny_oval_config
 from hjspar.agents import SACConfig, SACLag, SACLagConfig
 from hjspar.agents.saclag import cost_threshold
 from hjspar.nn import OBSERVATION_DIM
@@ -176,22 +177,7 @@ STEPS, CHECKPOINT_AT = 300, 200
 
 
 def _trainer(rundir: Path, resume: bool = False) -> Trainer:
-    config = preset(
-        "saclag",
-        track="oval",
-        steps=STEPS,
-        warmup_steps=100,
-        random_steps=100,
-        eval_interval=10 * STEPS,
-        eval_max_steps=100,
-        log_interval=100,
-        checkpoint_interval=10 * STEPS,
-        max_episode_steps=150,
-        device="cpu",
-        overlap_env_step=False,
-        buffer_size=2 * STEPS,
-    )
-    config.sac.batch_size = 64
+    config = tiny_oval_config("saclag", STEPS)
     return Trainer(config, rundir, resume=resume, progress=False)
 
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import tiny_oval_config
 from hjspar.agents import SPAR, SPARConfig
 from hjspar.cli import experiment as experiment_cli
 from hjspar.nn import OBSERVATION_DIM
-from hjspar.training import Trainer, preset
+from hjspar.training import Trainer
 from hjspar.training.diagnostics import UNIFORM_ACTION_STD, safety_policy_spread
 
 
@@ -51,22 +52,7 @@ def test_the_spread_of_a_wide_a_narrow_and_a_deterministic_safety_actor() -> Non
 
 
 def _short_run(rundir: Path, agent: str) -> None:
-    config = preset(
-        agent,
-        track="oval",
-        steps=300,
-        warmup_steps=100,
-        random_steps=100,
-        eval_interval=3000,
-        eval_max_steps=100,
-        log_interval=100,
-        checkpoint_interval=3000,
-        max_episode_steps=150,
-        device="cpu",
-        overlap_env_step=False,
-        buffer_size=600,
-    )
-    config.sac.batch_size = 32
+    config = tiny_oval_config(agent, 300, batch_size=32, buffer_size=600)
     trainer = Trainer(config, rundir, progress=False)
     trainer.run()
     trainer.close()
