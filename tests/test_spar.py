@@ -4,6 +4,7 @@ gradients, the pretrained-file round trip."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -11,10 +12,12 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import tiny_oval_config
 from hjspar.agents import SPAR, SPARConfig
 from hjspar.agents.sac import optimizer_step
 from hjspar.agents.spar import load_safety_critic, safety_bellman_target, safety_gamma, save_safety_critic
 from hjspar.nn import OBSERVATION_DIM, DeterministicActor, DuelingQNetwork, ResidualQNetwork
+from hjspar.training import Trainer
 from hjspar.training.config import SAFESAC_PENALTY, SPAR_PENALTY
 from hjspar.training.replay import ReplayBuffer
 
@@ -675,3 +678,66 @@ def test_the_low_entropy_presets_cli_flag_and_table1_keys() -> None:
     args = build_parser().parse_args(argv)
     assert config_from_args(args).spar.safety_alpha == 0.05
     assert agent_preset("spar_hj_rescues_low_entropy@4.5") == "spar_hj_rescues_low_entropy"
+
+
+def test_the_critic_argmax_rule_acts_with_the_critics_best_grid_action() -> None:
+    """A_S(x, u) = -(steer - 0.5)^2 - (accel + 0.5)^2 peaks at (0.5, -0.5), a node of the 9 x 9
+    grid: the rule applies it and tests Q_S there, whatever pi_S says; the policy rule keeps
+    pi_S's mean. Both rules train the same pi_S."""
+    torch.manual_seed(0)
+    argmax = SPAR(SPARConfig(safety_action_rule="critic_argmax", margin=100.0))
+    peak = torch.tensor([0.5, -0.5])
+    advantage = lambda obs, action: -((action - peak) ** 2).sum(1)  # noqa: E731
+    argmax.safety_objective = advantage  # type: ignore[method-assign]
+    x = torch.randn(5, OBSERVATION_DIM)
+    x[:, -1] = 10.0  # the speed (m/s): well above the anti-stall floor's
+    torch.testing.assert_close(argmax.safety_action(x, deterministic=False), peak.expand(5, 2))
+    assert argmax.objective_on_grid(x, argmax.action_grid).shape == (5, 81)
+    decision = argmax.decide(x[0].numpy(), np.array([0.9, 0.9], np.float32), step=10**6)
+    assert decision.intervened  # the margin 100 m is above any value
+    np.testing.assert_allclose(decision.action, [0.5, -0.5])
+    with torch.no_grad():
+        expected = argmax.safety_critic(x[:1], peak.reshape(1, 2))
+    assert decision.value == pytest.approx(float(expected[0]), abs=1e-5)
+    policy = SPAR(SPARConfig(margin=100.0))
+    policy.safety_actor.load_state_dict(argmax.safety_actor.state_dict())
+    torch.testing.assert_close(
+        policy.safety_action(x, deterministic=True), argmax.policy_action(x, deterministic=True)
+    )
+    with pytest.raises(ValueError, match="safety_action_rule"):
+        SPARConfig(safety_action_rule="greedy")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="action_grid_points"):
+        SPARConfig(action_grid_points=1)
+
+
+def test_the_critic_argmax_presets_cli_flag_and_table1_keys() -> None:
+    from hjspar.cli.train import build_parser, config_from_args
+    from hjspar.experiments.table1 import agent_preset
+    from hjspar.training.config import TrainConfig, preset
+
+    inputs = {"critic": "c.pt", "value": "v.hjv"}
+    assert preset("spar", **inputs).spar.safety_action_rule == "policy"  # the release's
+    argmax, rescues = (preset(n, **inputs) for n in ("spar_critic_argmax", "spar_hj_rescues_critic_argmax"))
+    assert argmax.spar.safety_action_rule == rescues.spar.safety_action_rule == "critic_argmax"
+    assert rescues.spar.hj_handover_steps == 25_000 and rescues.spar.rescue_batch == 256
+    assert TrainConfig.from_dict(rescues.to_dict()) == rescues
+    argv = ["--agent", "spar", "--critic", "c.pt", "--safety-action-rule", "critic_argmax", "-o", "run"]
+    assert config_from_args(build_parser().parse_args(argv)).spar.safety_action_rule == "critic_argmax"
+    assert agent_preset("spar_hj_rescues_critic_argmax@4.5") == "spar_hj_rescues_critic_argmax"
+
+
+def test_a_critic_argmax_run_stores_grid_actions_where_it_intervened(tmp_path: Path) -> None:
+    """End to end on the oval: past the random steps every rescue the replay holds is a node of
+    the 9 x 9 grid (spacing 0.25), its accel raised only by the anti-stall floor."""
+    config = tiny_oval_config("spar_critic_argmax", 300, batch_size=32, warm_start=False)
+    config.spar = dataclasses.replace(config.spar, margin=100.0)  # every state calls for a rescue
+    trainer = Trainer(config, tmp_path / "run", progress=False)
+    trainer.run()
+    buffer = trainer.buffer
+    trainer.close()
+    rows = np.flatnonzero(buffer.intervened[: len(buffer)] > 0.5)
+    assert rows.size > 0 and rows.min() >= config.random_steps
+    steer, accel = buffer.action[rows, 0], buffer.action[rows, 1]
+    np.testing.assert_allclose(steer * 4, np.round(steer * 4), atol=1e-5)
+    on_grid = np.isclose(accel * 4, np.round(accel * 4), atol=1e-5)
+    assert (on_grid | np.isclose(accel, config.sac.anti_stall_accel)).all()

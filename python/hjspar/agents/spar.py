@@ -56,6 +56,12 @@ shield does):
   rescues before it acts. pi_S's loss also averages over states drawn from the transitions a
   safety action was applied in (until the handover, the HJ shield's rescues), so that it learns
   the states it will act in instead of the uniform minibatch's, where few need a rescue.
+- ``safety_action_rule="critic_argmax"``: the safety action is the learned critic's own best
+  action, u_S(x) = argmax_u Q_S(x, u) over a grid of the action square, for the test
+  (Q_S(x, u_S(x)) <= eps) and the rescue; pi_S still trains and still gives the target's u'.
+  With the release's fixed entropy weight pi_S ends near exp(A_S / alpha_S), close to uniform
+  where A_S spans less than alpha_S, and its mean is then the square's centre whatever the state
+  (``hjspar-experiment safety-policy``); a 2-d action is small enough to search.
 - ``hj_shield``: SPAR inside the static shield: wherever V_HJ < ``hj_margin`` the HJ safe control,
   whatever SPAR's test says; elsewhere SPAR's test and pi_S. The fallback leaves pi_S's own
   rescues to pi_S, and a pi_S still learning rescues badly: the shield keeps the static value's
@@ -101,6 +107,7 @@ ACTOR_CLASSES: dict[str, type[nn.Module]] = {
 __all__ = [
     "SPAR",
     "SPARConfig",
+    "action_grid",
     "load_safety_critic",
     "safety_bellman_target",
     "safety_gamma",
@@ -164,6 +171,11 @@ class SPARConfig:
         sample_safety_action: an intervention in training applies a sample of pi_S (SAC-style
             exploration) instead of its mean action (Algorithm 1's u = pi_S(x); the default: a
             rescue should not be a random draw, and the mean is what the test scored).
+        safety_action_rule: ``"policy"``, the safety action is pi_S's (the release), or
+            ``"critic_argmax"`` (hjspar's variant, module docstring): the action of an
+            ``action_grid_points`` x ``action_grid_points`` grid of the action square that
+            maximises A_S (R), u_S(x) = argmax_u Q_S(x, u), for the test and the rescue alike.
+        action_grid_points: the grid's points per action dimension (``"critic_argmax"``).
         hj_fallback: hjspar's variant (module docstring): the HJ safe control where V_S lets the
             action pass but the static value V_HJ of the true state is below ``hj_margin``.
             Needs the track's value file (``TrainConfig.value``).
@@ -193,6 +205,8 @@ class SPARConfig:
     failure_value: float | None = 0.0
     pretrained_actor: bool = True
     sample_safety_action: bool = False
+    safety_action_rule: Literal["policy", "critic_argmax"] = "policy"
+    action_grid_points: int = 9
     hj_fallback: bool = False
     hj_handover_steps: int = 0
     hj_shield: bool = False
@@ -216,6 +230,11 @@ class SPARConfig:
         _expect_one_of("safety_critic", self.safety_critic, tuple(CRITIC_CLASSES))
         _expect_one_of("intervention_test", self.intervention_test, ("safety_action", "performance_action"))
         _expect_one_of("gamma_schedule", self.gamma_schedule, ("paper", "run_length", "fixed"))
+        _expect_one_of("safety_action_rule", self.safety_action_rule, ("policy", "critic_argmax"))
+        if self.action_grid_points < 2:
+            raise ValueError(
+                f"action_grid_points: expected >= 2 per dimension, got {self.action_grid_points}"
+            )
         if not 0 < self.safety_tau <= 1:
             raise ValueError(f"safety_tau: expected in (0, 1], got {self.safety_tau}")
         if not self.safety_lr > 0 or not self.safety_alpha >= 0:
@@ -236,6 +255,12 @@ class SPARConfig:
             raise ValueError("gamma_base and fixed_gamma: expected in (0, 1)")
         if self.gamma_interval < 1 or self.gamma_schedule_steps < 1:
             raise ValueError("gamma_interval and gamma_schedule_steps: expected >= 1")
+
+
+def action_grid(points: int, device: torch.device | str = "cpu") -> torch.Tensor:
+    """(points^2, 2): every [steer, accel] of a ``points`` x ``points`` grid of the action square."""
+    axis = torch.linspace(-1.0, 1.0, points, device=device)
+    return torch.cartesian_prod(axis, axis)
 
 
 def _expect_one_of(name: str, value: Any, allowed: tuple[str, ...]) -> None:
@@ -339,6 +364,7 @@ class SPAR:
         self.safety_actor_target: nn.Module | None = None  # Algorithm 1's pi'_S, deterministic only
         if cfg.safety_actor == "deterministic":
             self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
+        self.action_grid = action_grid(cfg.action_grid_points, self.device)
         self.intervened = False  # whether the last ``act`` was the safety policy's (evaluation)
 
     def gamma(self, step: int) -> float:
@@ -387,11 +413,24 @@ class SPAR:
 
     # --- acting ---------------------------------------------------------------------------------
 
-    def safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+    def policy_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
         """pi_S(x) for a batch of observations: its mean action, or a sample (squashed Gaussian)."""
         if self.config.safety_actor == "deterministic":
             return self.safety_actor(x)
         return self.safety_actor(x, deterministic=deterministic, with_log_prob=False)[0]
+
+    def objective_on_grid(self, x: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
+        """(N, G): what pi_S maximises (A_S, or R) at each state of ``x`` for each action of
+        ``grid`` (G, 2), in one pass of the critic over the N * G pairs."""
+        pairs = x.repeat_interleave(len(grid), 0), grid.repeat(len(x), 1)
+        return self.safety_objective(*pairs).reshape(len(x), len(grid))
+
+    def safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
+        """The safety action for a batch of observations: pi_S's (``policy_action``), or with
+        ``safety_action_rule="critic_argmax"`` the grid action that maximises Q_S(x, u)."""
+        if self.config.safety_action_rule == "critic_argmax":
+            return self.action_grid[self.objective_on_grid(x, self.action_grid).argmax(1)]
+        return self.policy_action(x, deterministic)
 
     def _l(self, l: float | None) -> torch.Tensor | None:
         """l(x) of one state as the critic's input (the dueling critic does not read it)."""

@@ -25,17 +25,12 @@ import numpy as np
 import torch
 
 from hjspar.agents.sac import optimizer_step
-from hjspar.agents.spar import SPAR
+from hjspar.agents.spar import SPAR, action_grid
 from hjspar.experiments.evaluation import evaluation_lap
 from hjspar.nn.features import FeatureExtractor, load_vae
 from hjspar.training.checkpoint import read_checkpoint
 from hjspar.training.config import read_run_config
-from hjspar.training.diagnostics import (
-    UNIFORM_ACTION_STD,
-    action_grid,
-    objective_on_grid,
-    safety_policy_spread,
-)
+from hjspar.training.diagnostics import UNIFORM_ACTION_STD, safety_policy_spread
 from hjspar.training.replay import ReplayBuffer
 from hjspar.training.trainer import make_env
 
@@ -132,28 +127,26 @@ def probe_rows(rundir: Path, last: int, states: int, seed: int) -> list[dict[str
     return table
 
 
+SafetyAction = Callable[[torch.Tensor, bool], torch.Tensor]  # (observations, deterministic) -> actions
 LAP_COLUMNS = ("run", "safety action", "start", "ECP (%)", "AATS (km/h)", "distance (m)", "pi_S steps", "end")
 
 
-def grid_argmax(learner: SPAR, grid_points: int = 9) -> Callable[[torch.Tensor, bool], torch.Tensor]:
+def grid_argmax(learner: SPAR, grid_points: int = 9) -> SafetyAction:
     """A safety action that is the argmax of what pi_S maximises over an action grid."""
     grid = action_grid(grid_points, learner.device)
 
     def act(x: torch.Tensor, deterministic: bool) -> torch.Tensor:
         with torch.no_grad():
-            return grid[objective_on_grid(learner, x, grid).argmax(1)]
+            return grid[learner.objective_on_grid(x, grid).argmax(1)]
 
     return act
 
 
 @contextlib.contextmanager
 def safety_action_replaced(
-    learner: SPAR, action: Callable[[torch.Tensor, bool], torch.Tensor] | None
+    learner: SPAR, action: Callable[[torch.Tensor, bool], torch.Tensor]
 ) -> Iterator[None]:
-    """``learner`` choosing its safety action by ``action`` inside the block (None: pi_S)."""
-    if action is None:
-        yield
-        return
+    """``learner`` choosing its safety action by ``action`` inside the block."""
     learner.safety_action = action  # type: ignore[method-assign]
     try:
         yield
@@ -182,12 +175,10 @@ def lap_rows(rundir: Path, args: argparse.Namespace) -> list[dict[str, object]]:
     env = make_env(dataclasses.replace(config, eval_max_steps=args.eval_max_steps), "eval")
     length = env.unwrapped.track_length
     starts = [None, *(k * length / 4 for k in (1, 2, 3))]  # the start line, then final_laps' points
-    actions: list[tuple[str, Callable[[torch.Tensor, bool], torch.Tensor] | None]] = [
-        ("pi_S mean", None),
-        ("argmax A_S on a 9x9 grid", grid_argmax(learner)),
-    ]
+    pi_s_mean = lambda x, deterministic: learner.policy_action(x, True)  # noqa: E731
+    actions = [("pi_S mean", pi_s_mean), ("argmax A_S on a 9x9 grid", grid_argmax(learner))]
     if args.refit_alpha is not None:
-        actions.append((f"pi_S refit, alpha {args.refit_alpha:g}", None))
+        actions.append((f"pi_S refit, alpha {args.refit_alpha:g}", pi_s_mean))
     rows = []
     for name, action in actions:
         if name.startswith("pi_S refit"):

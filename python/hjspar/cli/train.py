@@ -62,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="SPAR: the squashed-Gaussian pi_S's fixed entropy weight (default 0.2, the release's)",
     )
     p.add_argument(
+        "--safety-action-rule",
+        choices=("policy", "critic_argmax"),
+        help="SPAR: the safety action is pi_S's (default, the release's) or the argmax of the learned "
+        "Q_S over a 9 x 9 grid of the action square (hjspar's variant)",
+    )
+    p.add_argument(
         "--hj-fallback",
         type=float,
         metavar="EPS",
@@ -156,7 +162,15 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
                 "--cost-limit: only SAC-Lagrangian (--agent saclag, --preset saclag_binding) has a cost limit"
             )
         config.saclag = dataclasses.replace(config.saclag, cost_limit=args.cost_limit)
-    for key in ("intervention_test", "safety_actor", "safety_critic", "gamma_schedule", "safety_alpha"):
+    spar_keys = (
+        "intervention_test",
+        "safety_actor",
+        "safety_critic",
+        "gamma_schedule",
+        "safety_alpha",
+        "safety_action_rule",
+    )
+    for key in spar_keys:
         if getattr(args, key) is not None:
             config.spar = dataclasses.replace(config.spar, **{key: getattr(args, key)})
     if args.hj_fallback is not None and args.hj_shield is not None and args.hj_fallback != args.hj_shield:

@@ -78,6 +78,11 @@ AGENTS: dict[str, tuple[str, str | None]] = {
         "SPAR, pi_S trained on the HJ rescues until step 25k, entropy weight 0.01",
         "spar_hj_rescues_low_entropy",
     ),
+    "spar_critic_argmax": ("SPAR, safety action argmax_u Q_S on a 9x9 grid", "spar_critic_argmax"),
+    "spar_hj_rescues_critic_argmax": (
+        "SPAR, pi_S trained on the HJ rescues until step 25k, safety action argmax_u Q_S",
+        "spar_hj_rescues_critic_argmax",
+    ),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
     "saclag_binding": ("SAC-Lagrangian, 2.5 cost per 1,000 steps, bounded Q_C target", "saclag_binding"),

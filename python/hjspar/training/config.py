@@ -22,6 +22,9 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_hj_rescues``: the handover with pi_S trained on the HJ shield's rescues before it acts.
 - ``spar_low_entropy``, ``spar_hj_rescues_low_entropy``: ``spar`` and ``spar_hj_rescues`` with
   pi_S's entropy weight 0.01 instead of the release's 0.2, small against the range of A_S.
+- ``spar_critic_argmax``, ``spar_hj_rescues_critic_argmax``: ``spar`` and ``spar_hj_rescues``
+  whose safety action is the learned critic's best on a 9 x 9 action grid, argmax_u Q_S(x, u),
+  instead of pi_S's mean (pi_S still trains and samples the target's u').
 - ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
@@ -266,6 +269,16 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256, safety_alpha=LOW_SAFETY_ALPHA),
+    },
+    "spar_critic_argmax": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(safety_action_rule="critic_argmax"),
+    },
+    "spar_hj_rescues_critic_argmax": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256, safety_action_rule="critic_argmax"),
     },
     "spar_residual": {
         "agent": "spar",

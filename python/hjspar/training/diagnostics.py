@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from hjspar.agents.spar import action_grid
+
 if TYPE_CHECKING:
     from hjspar.agents.spar import SPAR
 
@@ -34,10 +36,8 @@ __all__ = [
     "L_EDGES",
     "SPEED_EDGES",
     "UNIFORM_ACTION_STD",
-    "action_grid",
     "bin_label",
     "binned_gap",
-    "objective_on_grid",
     "read_gap_rows",
     "safety_policy_spread",
 ]
@@ -92,17 +92,6 @@ def read_gap_rows(path: Path, up_to: int) -> list[dict[str, Any]]:
         return [row for row in csv.DictReader(f) if int(row["step"]) <= up_to]
 
 
-def action_grid(points: int, device: torch.device | str = "cpu") -> torch.Tensor:
-    """(points^2, 2): every [steer, accel] of a ``points`` x ``points`` grid of the action square."""
-    axis = torch.linspace(-1.0, 1.0, points, device=device)
-    return torch.cartesian_prod(axis, axis)
-
-
-def objective_on_grid(learner: SPAR, x: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-    """(N, G): what pi_S maximises (A_S, or R) at each state of ``x`` for each action of ``grid``."""
-    return torch.stack([learner.safety_objective(x, u.expand(len(x), 2)) for u in grid], 1)
-
-
 def safety_policy_spread(
     learner: SPAR,
     obs: np.ndarray,
@@ -128,9 +117,9 @@ def safety_policy_spread(
     x = torch.as_tensor(obs, dtype=torch.float32, device=learner.device)
     with torch.no_grad(), torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        mean = learner.safety_action(x, deterministic=True)
-        draws = torch.stack([learner.safety_action(x, deterministic=False) for _ in range(samples)])
-        objective = objective_on_grid(learner, x, action_grid(grid_points, learner.device))
+        mean = learner.policy_action(x, deterministic=True)
+        draws = torch.stack([learner.policy_action(x, deterministic=False) for _ in range(samples)])
+        objective = learner.objective_on_grid(x, action_grid(grid_points, learner.device))
         at_mean = learner.safety_objective(x, mean)
         lx = None if l is None else torch.as_tensor(l, dtype=torch.float32, device=learner.device)
         q = learner.safety_q(learner.safety_critic, x, mean, lx)
