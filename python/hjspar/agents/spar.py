@@ -440,8 +440,9 @@ class SPAR:
 
     @torch.no_grad()
     def safety_value(self, obs: np.ndarray, l: float | None = None) -> tuple[float, np.ndarray]:
-        """(Q_S(x, pi_S(x)), pi_S(x)) for one observation vector, at pi_S's mean action: the
-        learned V_S and the safe action (``l``: l(x), for the residual critic)."""
+        """(Q_S(x, u_S(x)), u_S(x)) for one observation vector, u_S the deterministic safety action
+        (pi_S's mean, or the grid argmax of ``safety_action_rule="critic_argmax"``): the learned
+        V_S and the safe action (``l``: l(x), for the residual critic)."""
         x = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(1, -1)
         safe = self.safety_action(x, deterministic=True)
         return float(self.safety_q(self.safety_critic, x, safe, self._l(l))[0]), safe[0].cpu().numpy()
@@ -474,9 +475,10 @@ class SPAR:
         state: np.ndarray | None = None,
         l: float | None = None,
     ) -> Decision:
-        """The intervention test at ``obs`` for the performance ``action``. The test reads pi_S's
-        mean action, and an intervention applies it (a sample of pi_S in training with
-        ``sample_safety_action``), floored by the anti-stall rule. With ``hj_fallback``, an
+        """The intervention test at ``obs`` for the performance ``action``. The test reads the
+        deterministic safety action (``safety_value``), and an intervention applies it (a sample
+        of pi_S in training with ``sample_safety_action`` and the policy rule), floored by the
+        anti-stall rule. With ``hj_fallback``, an
         action the learned test passes gets the HJ safe control where V_HJ(state) < hj_margin;
         before ``hj_handover_steps`` (in training) the HJ shield decides alone; with
         ``hj_shield`` it decides first wherever V_HJ(state) < hj_margin. ``l``: l(x) at
