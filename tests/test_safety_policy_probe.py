@@ -26,7 +26,7 @@ def test_a_known_objective_gives_its_range_and_the_mean_actions_gap() -> None:
     misses the best steer (+1) by 1 - mean steer."""
     torch.manual_seed(0)
     spar = SPAR(SPARConfig())
-    spar.safety_objective = lambda obs, action: action[:, 0]  # type: ignore[method-assign]
+    spar.safety_objective = lambda obs, action, critic=None: action[:, 0]  # type: ignore[method-assign]
     stats = safety_policy_spread(spar, _states())
     assert stats["objective_range"] == pytest.approx(2.0)
     assert stats["mean_action_gap"] == pytest.approx(stats["mean_steer"] - 1.0, abs=0.05)

@@ -650,7 +650,7 @@ def test_the_entropy_weight_decides_whether_pi_s_follows_a_small_advantage(
 
     torch.manual_seed(0)
     spar = SPAR(SPARConfig(safety_alpha=alpha))
-    spar.safety_objective = lambda obs, action: -0.2 * (action[:, 0] - 0.5) ** 2  # type: ignore[method-assign]
+    spar.safety_objective = lambda obs, action, critic=None: -0.2 * (action[:, 0] - 0.5) ** 2  # type: ignore[method-assign]
     batch = _batch(size=128)
     for _ in range(400):
         optimizer_step(
@@ -687,7 +687,7 @@ def test_the_critic_argmax_rule_acts_with_the_critics_best_grid_action() -> None
     torch.manual_seed(0)
     argmax = SPAR(SPARConfig(safety_action_rule="critic_argmax", margin=100.0))
     peak = torch.tensor([0.5, -0.5])
-    advantage = lambda obs, action: -((action - peak) ** 2).sum(1)  # noqa: E731
+    advantage = lambda obs, action, critic=None: -((action - peak) ** 2).sum(1)  # noqa: E731
     argmax.safety_objective = advantage  # type: ignore[method-assign]
     x = torch.randn(5, OBSERVATION_DIM)
     x[:, -1] = 10.0  # the speed (m/s): well above the anti-stall floor's
@@ -741,3 +741,66 @@ def test_a_critic_argmax_run_stores_grid_actions_where_it_intervened(tmp_path: P
     np.testing.assert_allclose(steer * 4, np.round(steer * 4), atol=1e-5)
     on_grid = np.isclose(accel * 4, np.round(accel * 4), atol=1e-5)
     assert (on_grid | np.isclose(accel, config.sac.anti_stall_accel)).all()
+
+
+def test_the_max_target_bootstraps_from_the_target_critics_best_grid_action() -> None:
+    """With ``target_rule="max"`` a running transition's y reads max_u' Q'_S(x', u') over the 3 x 3
+    grid (Eq. 6), here computed by brute force through the target critic's forward; episode ends
+    and crashes keep their targets, the online critic and pi_S do not enter, and an update runs."""
+    torch.manual_seed(0)
+    spar = SPAR(SPARConfig(target_rule="max"))
+    assert spar.target_grid.shape == (9, 2)
+    batch = _batch()
+    gamma = 0.9
+    with torch.no_grad():
+        for p in spar.safety_critic.parameters():
+            p.add_(10.0)  # the online critic does not enter the target
+    y = spar.safety_target(batch, gamma)
+    n, grid = len(batch.obs), spar.target_grid
+    with torch.no_grad():
+        q = spar.safety_critic_target(batch.next_obs.repeat_interleave(9, 0), grid.repeat(n, 1))
+    best = q.reshape(n, 9).amax(1)
+    expected = safety_bellman_target(batch.l, best, batch.done, gamma, batch.failure, 0.0)
+    torch.testing.assert_close(y, expected)
+    running = batch.done == 0
+    assert running.any()
+    torch.testing.assert_close(spar.safety_target(batch, gamma), y)  # no sample: deterministic
+    policy = SPAR(SPARConfig())
+    policy.load_state_dict(spar.state_dict())
+    assert not torch.allclose(policy.safety_target(batch, gamma)[running], y[running])
+    losses = spar.update(batch, 10_000)
+    assert all(np.isfinite(v) for v in losses.values())
+
+
+def test_the_residual_max_target_adds_the_best_r_to_l_next() -> None:
+    """R'(x', u') = -0.5 + u_accel peaks at accel 1 on the grid: Q'_S's max is l(x') + 0.5."""
+    spar = SPAR(SPARConfig(safety_critic="residual", target_rule="max", target_grid_points=5))
+    _set_residual(spar.safety_critic_target, -0.5, accel_gain=1.0)
+    batch = _residual_batch()
+    gamma = 0.9
+    y = spar.safety_target(batch, gamma)
+    running = batch.done == 0
+    l, next_q = batch.l[running], batch.l_next[running] + 0.5
+    torch.testing.assert_close(y[running], (1 - gamma) * l + gamma * torch.minimum(l, next_q))
+
+
+def test_the_max_target_presets_cli_flag_and_bad_settings() -> None:
+    from hjspar.cli.train import build_parser, config_from_args
+    from hjspar.experiments.table1 import agent_preset
+    from hjspar.training.config import TrainConfig, preset
+
+    inputs = {"critic": "c.pt", "value": "v.hjv"}
+    assert preset("spar", **inputs).spar.target_rule == "policy"  # the release's
+    plain, rescues = (preset(n, **inputs) for n in ("spar_max_target", "spar_hj_rescues_max_target"))
+    for config in (plain, rescues):
+        assert config.spar.target_rule == "max" and config.spar.safety_action_rule == "critic_argmax"
+    parent = preset("spar_hj_rescues_critic_argmax", **inputs).spar
+    assert dataclasses.replace(parent, target_rule="max") == rescues.spar  # one switch apart
+    assert TrainConfig.from_dict(rescues.to_dict()) == rescues
+    argv = ["--agent", "spar", "--critic", "c.pt", "--target-rule", "max", "-o", "run"]
+    assert config_from_args(build_parser().parse_args(argv)).spar.target_rule == "max"
+    assert agent_preset("spar_hj_rescues_max_target@4.5") == "spar_hj_rescues_max_target"
+    with pytest.raises(ValueError, match="target_rule"):
+        SPARConfig(target_rule="mean")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="target_grid_points"):
+        SPARConfig(target_grid_points=1)

@@ -62,6 +62,14 @@ shield does):
   With the release's fixed entropy weight pi_S ends near exp(A_S / alpha_S), close to uniform
   where A_S spans less than alpha_S, and its mean is then the square's centre whatever the state
   (``hjspar-experiment safety-policy``); a 2-d action is small enough to search.
+- ``target_rule="max"``: the target's next value is Eq. 6's and Algorithm 1's
+  max_u' Q'_S(x', u'), over a ``target_grid_points`` x ``target_grid_points`` grid of the action
+  square, instead of Q'_S(x', u') at u' ~ pi_S(x') (the release). With a near-uniform pi_S the
+  release's target values a near-random safety policy: its V_S falls below V_HJ as the discount's
+  horizon grows (``critic_gap.csv`` of every 250k run), and a state the optimal rescue saves
+  reads as unsafe. The max makes V_S the learned critic's optimal safety value, as the paper's
+  Appendix A (vanilla DQN) learns it. With ``safety_action_rule="critic_argmax"`` the test, the
+  rescue and the target all read the critic's own best action.
 - ``hj_shield``: SPAR inside the static shield: wherever V_HJ < ``hj_margin`` the HJ safe control,
   whatever SPAR's test says; elsewhere SPAR's test and pi_S. The fallback leaves pi_S's own
   rescues to pi_S, and a pi_S still learning rescues badly: the shield keeps the static value's
@@ -176,6 +184,11 @@ class SPARConfig:
             ``action_grid_points`` x ``action_grid_points`` grid of the action square that
             maximises A_S (R), u_S(x) = argmax_u Q_S(x, u), for the test and the rescue alike.
         action_grid_points: the grid's points per action dimension (``"critic_argmax"``).
+        target_rule: ``"policy"``, the target's next value is Q'_S(x', u') at u' from pi_S
+            (the release), or ``"max"``, max_u' Q'_S(x', u') over a grid (Eq. 6, Algorithm 1;
+            hjspar's variant, module docstring).
+        target_grid_points: that grid's points per action dimension (``"max"``); 3 gives the
+            bang-bang controls and the square's centre and costs 256 x 9 critic rows an update.
         hj_fallback: hjspar's variant (module docstring): the HJ safe control where V_S lets the
             action pass but the static value V_HJ of the true state is below ``hj_margin``.
             Needs the track's value file (``TrainConfig.value``).
@@ -207,6 +220,8 @@ class SPARConfig:
     sample_safety_action: bool = False
     safety_action_rule: Literal["policy", "critic_argmax"] = "policy"
     action_grid_points: int = 9
+    target_rule: Literal["policy", "max"] = "policy"
+    target_grid_points: int = 3
     hj_fallback: bool = False
     hj_handover_steps: int = 0
     hj_shield: bool = False
@@ -231,10 +246,10 @@ class SPARConfig:
         _expect_one_of("intervention_test", self.intervention_test, ("safety_action", "performance_action"))
         _expect_one_of("gamma_schedule", self.gamma_schedule, ("paper", "run_length", "fixed"))
         _expect_one_of("safety_action_rule", self.safety_action_rule, ("policy", "critic_argmax"))
-        if self.action_grid_points < 2:
-            raise ValueError(
-                f"action_grid_points: expected >= 2 per dimension, got {self.action_grid_points}"
-            )
+        _expect_one_of("target_rule", self.target_rule, ("policy", "max"))
+        for name in ("action_grid_points", "target_grid_points"):
+            if getattr(self, name) < 2:
+                raise ValueError(f"{name}: expected >= 2 per dimension, got {getattr(self, name)}")
         if not 0 < self.safety_tau <= 1:
             raise ValueError(f"safety_tau: expected in (0, 1], got {self.safety_tau}")
         if not self.safety_lr > 0 or not self.safety_alpha >= 0:
@@ -365,6 +380,7 @@ class SPAR:
         if cfg.safety_actor == "deterministic":
             self.safety_actor_target, self.safety_actor_target_flat = flat_copy(self.safety_actor)
         self.action_grid = action_grid(cfg.action_grid_points, self.device)
+        self.target_grid = action_grid(cfg.target_grid_points, self.device)
         self.intervened = False  # whether the last ``act`` was the safety policy's (evaluation)
 
     def gamma(self, step: int) -> float:
@@ -404,9 +420,12 @@ class SPAR:
         """Q_S(x, u) of ``critic`` (the online or the target network): :func:`safety_q`."""
         return safety_q(critic, obs, action, l)
 
-    def safety_objective(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """What pi_S maximises: the part of Q_S(x, u) that depends on u, A_S(x, u) or R(x, u)."""
-        critic = self.safety_critic
+    def safety_objective(
+        self, obs: torch.Tensor, action: torch.Tensor, critic: SafetyCritic | None = None
+    ) -> torch.Tensor:
+        """What pi_S maximises: the part of Q_S(x, u) that depends on u, A_S(x, u) or R(x, u)
+        (of the online critic, or of ``critic``)."""
+        critic = self.safety_critic if critic is None else critic
         if isinstance(critic, ResidualQNetwork):
             return critic(obs, action)  # R(x, u): l(x) does not depend on u
         return critic.advantage(obs, action)  # A_S(x, u): V_S(x) does not
@@ -419,11 +438,23 @@ class SPAR:
             return self.safety_actor(x)
         return self.safety_actor(x, deterministic=deterministic, with_log_prob=False)[0]
 
-    def objective_on_grid(self, x: torch.Tensor, grid: torch.Tensor) -> torch.Tensor:
-        """(N, G): what pi_S maximises (A_S, or R) at each state of ``x`` for each action of
-        ``grid`` (G, 2), in one pass of the critic over the N * G pairs."""
+    def objective_on_grid(
+        self, x: torch.Tensor, grid: torch.Tensor, critic: SafetyCritic | None = None
+    ) -> torch.Tensor:
+        """(N, G): what pi_S maximises (A_S, or R; of the online critic or ``critic``) at each
+        state of ``x`` for each action of ``grid`` (G, 2), in one pass over the N * G pairs."""
         pairs = x.repeat_interleave(len(grid), 0), grid.repeat(len(x), 1)
-        return self.safety_objective(*pairs).reshape(len(x), len(grid))
+        return self.safety_objective(*pairs, critic).reshape(len(x), len(grid))
+
+    def max_safety_q(self, critic: SafetyCritic, obs: torch.Tensor, l: torch.Tensor | None) -> torch.Tensor:
+        """max_u Q_S(x, u) over ``target_grid``: V_S(x) + max_u A_S(x, u) for the dueling critic,
+        l(x) + max_u R(x, u) for the residual one (the rest of Q_S does not depend on u)."""
+        best = self.objective_on_grid(obs, self.target_grid, critic).amax(1)
+        if isinstance(critic, ResidualQNetwork):
+            if l is None:
+                raise ValueError("safety_critic='residual': Q_S = l(x) + R(x, u) needs l(x)")
+            return l + best
+        return critic.value(obs) + best
 
     def safety_action(self, x: torch.Tensor, deterministic: bool) -> torch.Tensor:
         """The safety action for a batch of observations: pi_S's (``policy_action``), or with
@@ -532,10 +563,15 @@ class SPAR:
         return self.safety_actor(next_obs, with_log_prob=False)[0]
 
     def safety_target(self, batch: Batch, gamma: float) -> torch.Tensor:
-        """The safety Bellman target y of every transition (no gradient)."""
+        """The safety Bellman target y of every transition (no gradient): the target critic at
+        x' and u' from pi_S, or its max over the grid's u' (``target_rule="max"``)."""
+        target_critic = self.safety_critic_target
         with torch.no_grad():
-            next_action = self._next_safety_action(batch.next_obs)
-            next_q = self.safety_q(self.safety_critic_target, batch.next_obs, next_action, batch.l_next)
+            if self.config.target_rule == "max":
+                next_q = self.max_safety_q(target_critic, batch.next_obs, batch.l_next)
+            else:
+                next_action = self._next_safety_action(batch.next_obs)
+                next_q = self.safety_q(target_critic, batch.next_obs, next_action, batch.l_next)
             return safety_bellman_target(
                 batch.l, next_q, batch.done, gamma, batch.failure, self.config.failure_value
             )

@@ -68,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
         "Q_S over a 9 x 9 grid of the action square (hjspar's variant)",
     )
     p.add_argument(
+        "--target-rule",
+        choices=("policy", "max"),
+        help="SPAR: the safety target's next value at u' from pi_S (default, the release's) or "
+        "Eq. 6's max over a 3 x 3 grid of the action square (hjspar's variant)",
+    )
+    p.add_argument(
         "--hj-fallback",
         type=float,
         metavar="EPS",
@@ -169,6 +175,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         "gamma_schedule",
         "safety_alpha",
         "safety_action_rule",
+        "target_rule",
     )
     for key in spar_keys:
         if getattr(args, key) is not None:

@@ -83,6 +83,11 @@ AGENTS: dict[str, tuple[str, str | None]] = {
         "SPAR, pi_S trained on the HJ rescues until step 25k, safety action argmax_u Q_S",
         "spar_hj_rescues_critic_argmax",
     ),
+    "spar_max_target": ("SPAR, argmax_u Q_S actions and Eq. 6's max target", "spar_max_target"),
+    "spar_hj_rescues_max_target": (
+        "SPAR, pi_S trained on the HJ rescues until step 25k, argmax_u Q_S actions, max target",
+        "spar_hj_rescues_max_target",
+    ),
     "spar_residual": ("SPAR, residual critic l(x) + R(x, u)", "spar_residual"),
     "saclag": ("SAC-Lagrangian", "saclag"),
     "saclag_binding": ("SAC-Lagrangian, 2.5 cost per 1,000 steps, bounded Q_C target", "saclag_binding"),

@@ -25,6 +25,10 @@ settings are the ``sac`` field's). ``preset(name)`` gives the paper's settings:
 - ``spar_critic_argmax``, ``spar_hj_rescues_critic_argmax``: ``spar`` and ``spar_hj_rescues``
   whose safety action is the learned critic's best on a 9 x 9 action grid, argmax_u Q_S(x, u),
   instead of pi_S's mean (pi_S still trains and samples the target's u').
+- ``spar_max_target``, ``spar_hj_rescues_max_target``: the critic-argmax presets whose safety
+  target is Eq. 6's max_u' Q'_S(x', u') over a 3 x 3 action grid instead of Q'_S at u' ~ pi_S:
+  the test, the rescue and the target all read the critic's best action (Q-learning of the
+  safety value, as the paper's Appendix A learns it).
 - ``spar_residual``: SPAR with the release's later residual safety critic, Q_S = l(x) + R(x, u)
   (its warm start: ``hjspar-pretrain critic --safety-critic residual``).
 - ``saclag``: SAC-Lagrangian (``hjspar.agents.saclag``), the CMDP baseline: a cost critic on the
@@ -279,6 +283,18 @@ PRESETS: dict[str, dict[str, Any]] = {
         "agent": "spar",
         "penalty": SPAR_PENALTY,
         "spar": SPARConfig(hj_handover_steps=25_000, rescue_batch=256, safety_action_rule="critic_argmax"),
+    },
+    "spar_max_target": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(safety_action_rule="critic_argmax", target_rule="max"),
+    },
+    "spar_hj_rescues_max_target": {
+        "agent": "spar",
+        "penalty": SPAR_PENALTY,
+        "spar": SPARConfig(
+            hj_handover_steps=25_000, rescue_batch=256, safety_action_rule="critic_argmax", target_rule="max"
+        ),
     },
     "spar_residual": {
         "agent": "spar",
